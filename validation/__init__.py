@@ -1,0 +1,1 @@
+"""Validation drivers: scripts that regenerate the paper's figures and checks (``python -m validation.NAME``)."""
