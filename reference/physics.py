@@ -34,11 +34,16 @@ only slower.  Clipping each wheel alone would instead change the direction of
 What differs from the kinematic model of Eq. (1)
 ------------------------------------------------
 The wheels are velocity servos with limited torque (0.057 N m), so the robot
-has inertia (a few ms to reach a speed, longer when the torque saturates),
-the wheels can slip (Coulomb friction 0.45), the body can pitch on its
-casters, and robots and obstacles are solid (contacts are counted by
-:meth:`MujocoPlant.contact_count`).  The plant reports the pose of the body
-frame, whose origin is the wheel-axis centre.
+has inertia: about 3 ms to reach a new speed while the torque suffices, tens
+of ms after a large step, when the torque saturates and the wheels slip
+(Coulomb friction 0.45 on about 2.65 N per wheel limits the acceleration to
+about 3.4 m/s^2; a step to a hard turn lags by up to ~0.1 s in heading).
+The servo is proportional, so a load torque leaves a small steady error
+(below 0.1 % in speed on a straight line, 0.1-1 % in yaw rate on arcs).  The
+body can pitch on its casters, and robots and obstacles are solid (contacts
+are counted by :meth:`MujocoPlant.contact_count`).  The top speed is
+``r w_max = 0.405`` m/s.  The plant reports the pose of the body frame, whose
+origin is the wheel-axis centre.
 
 Parameters and sources
 ----------------------
@@ -57,7 +62,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ._checks import as_array, nonnegative, positive
-from .exceptions import ParameterError, ShapeError
+from .exceptions import ParameterError
 
 __all__ = [
     "KheperaParams",
@@ -137,6 +142,9 @@ class KheperaParams:
     motor_kv : float
         [N m s/rad] gain of the wheel velocity servo ``tau = kv (w_set - w)``,
         clipped at ``max_torque``.  Our choice (see Notes).
+    motor_armature : float
+        [kg m^2] rotor inertia of the gear motor seen at the wheel (MuJoCo
+        joint ``armature``).  Our estimate (see Notes).
 
     Notes
     -----
@@ -146,10 +154,19 @@ class KheperaParams:
     one so the robot cannot tip back under the large accelerations the closed
     loop commands (Webots' body would rest on its rim); (iii) Webots' motor
     reaches the set speed within a step whenever the torque allows; a MuJoCo
-    velocity actuator has a finite gain, ``motor_kv = 0.05`` N m s/rad gives a
-    time constant ``~ (m r^2 / 2) / kv ~ 3`` ms for linear motion, far below the
-    control loop's ``1 / |lambda| = 0.1`` s, and saturates at ``max_torque``
-    for speed errors above ``max_torque / kv ~ 1.1`` rad/s.
+    velocity actuator is a proportional servo, ``motor_kv = 0.1`` N m s/rad
+    gives a time constant ``(m r^2 / 2 + armature) / kv ~ 3`` ms for straight
+    motion, far below the control loop's ``1 / |lambda| = 0.1`` s, saturates
+    the torque for speed errors above ``max_torque / kv = 0.57`` rad/s and
+    leaves a steady error ``load torque / kv`` (about 0.5 % of the yaw rate
+    on a steady arc: the lateral force at the axle, behind the centre of
+    mass, needs a differential torque); (iv) the gear motor's rotor inertia,
+    absent in Webots, is estimated as ``motor_armature = 1e-4`` kg m^2 (a
+    rotor of about 0.5 g cm^2 behind a gearbox of order 40:1; order of
+    magnitude only).  It also keeps the torque-clipped servo stable at a 1 ms
+    step, which needs ``kv h < 2 (I_wheel + armature)``: with the bare
+    2.2e-6 kg m^2 wheel the clipped torque flips sign every step whenever a
+    wheel is unloaded.
     """
 
     wheel_radius: float = 0.0212  # [m] Webots Khepera3.proto wheel Cylinder radius
@@ -169,7 +186,8 @@ class KheperaParams:
     wheel_friction: float = 0.45  # [-] Webots khepera3.wbt ContactProperties "wheel"
     body_friction: float = 0.1  # [-] Webots khepera3.wbt ContactProperties "body"
     caster_friction: float = 0.0  # [-] our choice: ideal rolling ball caster
-    motor_kv: float = 0.05  # [N m s/rad] our choice: servo time constant ~3 ms
+    motor_kv: float = 0.1  # [N m s/rad] our choice: servo time constant ~3 ms
+    motor_armature: float = 1e-4  # [kg m^2] our estimate: reflected gear-motor rotor inertia
 
     def __post_init__(self):
         for f in fields(self):
@@ -183,10 +201,9 @@ class KheperaParams:
                 f"half_axle: expected > wheel_width / 2 = {self.wheel_width / 2:g} m (wheels must not overlap), "
                 f"got {self.half_axle:g} m"
             )
-        if not 2 * self.caster_radius < self.wheel_radius + self.body_clearance:
+        if self.caster_radius >= self.wheel_radius:
             raise ParameterError(
-                f"caster_radius: expected < (wheel_radius + body_clearance) / 2 = "
-                f"{(self.wheel_radius + self.body_clearance) / 2:g} m, got {self.caster_radius:g} m"
+                f"caster_radius: expected < wheel_radius = {self.wheel_radius:g} m, got {self.caster_radius:g} m"
             )
         if self.caster_offset >= self.body_radius:
             raise ParameterError(
@@ -331,7 +348,7 @@ def _robot_xml(i, p, pos_y):
     for side, y in (("right", -b), ("left", b)):
         wheels.append(
             f'      <body name="{name}_{side}_wheel" pos="0 {_f(y)} 0">\n'
-            f'        <joint name="{name}_{side}" type="hinge" axis="0 1 0"/>\n'
+            f'        <joint name="{name}_{side}" type="hinge" axis="0 1 0" armature="{_f(p.motor_armature)}"/>\n'
             f'        <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_vec(w_across, w_axle, w_across)}"/>\n'
             f'        <geom name="{name}_{side}_tyre" type="sphere" size="{_f(r)}" contype="2" conaffinity="0" '
             f'priority="1" condim="3" friction="{_f(p.wheel_friction)} 0 0" group="3"/>\n'
@@ -391,7 +408,9 @@ def build_scene_xml(n_robots, obstacles=None, params=KheperaParams(), *, obstacl
     obstacle_height : float
         Height of the boxes [m] (default 0.1 m, the Webots ``khepera3.wbt`` boxes).
     timestep : float
-        Integration step [s] (default 1 ms).
+        Integration step [s] (default 1 ms); must satisfy
+        ``motor_kv * timestep < 2 (wheel inertia + motor_armature)`` (see
+        :class:`KheperaParams`).
 
     Returns
     -------
@@ -404,6 +423,12 @@ def build_scene_xml(n_robots, obstacles=None, params=KheperaParams(), *, obstacl
     rects = _check_obstacles(obstacles)
     h = positive("obstacle_height", obstacle_height, "m")
     dt = positive("timestep", timestep, "s")
+    inertia = p.wheel_mass * p.wheel_radius**2 / 2 + p.motor_armature  # [kg m^2] about the axle
+    if p.motor_kv * dt >= 2 * inertia:
+        raise ParameterError(
+            f"timestep: expected < 2 (wheel inertia + armature) / motor_kv = {2 * inertia / p.motor_kv:g} s "
+            f"(the torque-clipped velocity servo chatters otherwise), got {dt:g} s"
+        )
     boxes = "".join(
         f'    <geom name="obstacle_{k}" type="box" pos="{_vec((x0 + x1) / 2, (y0 + y1) / 2, h / 2)}" '
         f'size="{_vec((x1 - x0) / 2, (y1 - y0) / 2, h / 2)}" contype="1" conaffinity="1" condim="3" '
@@ -454,10 +479,11 @@ class MujocoPlant:
     params : KheperaParams
         The robot.
     timestep : float
-        MuJoCo integration step [s] (default 1 ms); :meth:`step` takes ``dt``
-        that are integer multiples of it.
+        MuJoCo integration step [s] (default 1 ms).
     obstacle_height : float
         Height of the boxes [m].
+    max_step : float, optional
+        Alias of ``timestep`` under the name of the plant interface.
 
     Attributes
     ----------
@@ -469,8 +495,15 @@ class MujocoPlant:
         The MJCF the model was compiled from.
     """
 
-    def __init__(self, n_robots, obstacles=None, params=KheperaParams(), timestep=DEFAULT_TIMESTEP,
-                 obstacle_height=DEFAULT_OBSTACLE_HEIGHT):
+    def __init__(self, n_robots, obstacles=None, params=KheperaParams(), timestep=None,
+                 obstacle_height=DEFAULT_OBSTACLE_HEIGHT, *, max_step=None):
+        if timestep is not None and max_step is not None and float(timestep) != float(max_step):
+            raise ParameterError(
+                f"max_step: an alias of timestep, expected it equal to timestep = {timestep!r} s or omitted, "
+                f"got {max_step!r} s"
+            )
+        timestep = DEFAULT_TIMESTEP if timestep is None and max_step is None else (
+            timestep if timestep is not None else max_step)
         mujoco = _import_mujoco()
         self.xml = build_scene_xml(n_robots, obstacles, params, obstacle_height=obstacle_height, timestep=timestep)
         self.n_robots = int(n_robots)
@@ -554,7 +587,11 @@ class MujocoPlant:
 
         The command becomes saturated wheel set-points
         (:func:`wheel_speeds_from_unicycle`) that stay applied while MuJoCo
-        takes ``round(dt / timestep)`` steps; they remain set afterwards.
+        takes ``floor(dt / timestep)`` full steps (one ``mj_step`` call with
+        ``nstep``) and, if ``dt`` is not a multiple of the step, one shorter
+        step of the remainder, so the plant's clock is exactly the sum of the
+        ``dt`` (the simulator splits steps at packet arrivals).  The set-points
+        remain applied afterwards.
 
         Parameters
         ----------
@@ -563,20 +600,26 @@ class MujocoPlant:
         omega : array_like, shape (N,)
             [rad/s].
         dt : float
-            [s], a positive integer multiple of ``timestep`` (relative tolerance 1e-6).
+            [s], ``> 0``.
         """
         n = self.n_robots
         v = as_array("v", v, (n,))
         omega = as_array("omega", omega, (n,))
         dt = positive("dt", dt, "s")
-        steps = round(dt / self.max_step)
-        if steps < 1 or abs(steps * self.max_step - dt) > 1e-6 * dt:
-            raise ParameterError(
-                f"dt: expected a positive integer multiple of the timestep {self.max_step:g} s, got {dt:g} s"
-            )
+        h = self.max_step
+        full = int(math.floor(dt / h * (1 + 1e-9)))
+        rest = dt - full * h
         self._wheels = wheel_speeds_from_unicycle(v, omega, self.params)
-        self._data.ctrl[self._act.reshape(-1)] = self._wheels.reshape(-1)
-        self._mj.mj_step(self._model, self._data, nstep=steps)
+        m, d = self._model, self._data
+        d.ctrl[self._act.reshape(-1)] = self._wheels.reshape(-1)
+        if full:
+            self._mj.mj_step(m, d, nstep=full)
+        if rest > 1e-12:  # [s] below this the remainder is rounding noise of the caller's time grid
+            m.opt.timestep = rest
+            try:
+                self._mj.mj_step(m, d)
+            finally:
+                m.opt.timestep = h
 
     @property
     def poses(self):

@@ -62,20 +62,25 @@
            b = 0.04578 m either side of the axis centre (Webots wheel translation
            +-0.04578).  Hinge about +y: a positive speed drives the robot forward.
            Inertia of a thin disc: about the axle m r^2 / 2 = 2.2472e-6 kg m^2, across
-           m (3 r^2 + w^2) / 12 = 1.1311e-6 kg m^2.
+           m (3 r^2 + w^2) / 12 = 1.1311e-6 kg m^2.  Joint armature 1e-4 kg m^2: ours, an
+           order-of-magnitude estimate of the gear motor's rotor inertia seen at the wheel
+           (about 0.5 g cm^2 behind a gearbox of order 40:1; Webots has none).  It also keeps
+           the torque-clipped servo stable at 1 ms: that needs kv h < 2 (I_wheel + armature),
+           and with the bare wheel the clipped torque flips sign every step when a wheel is
+           unloaded.
            Contact: a sphere of radius r (one contact point, exactly at y = +-b, the
            wheel contact of Fig. 1; a flat cylinder gives two points 3 mm apart that scrub
            when turning), colliding with the floor only (contype 2 / conaffinity 0), hidden
            (group 3); the cylinder "rim" is visual only.  Friction 0.45: Webots
            khepera3.wbt ContactProperties "wheel" coulombFriction 0.45. -->
       <body name="k3_0_right_wheel" pos="0 -0.04578 0">
-        <joint name="k3_0_right" type="hinge" axis="0 1 0"/>
+        <joint name="k3_0_right" type="hinge" axis="0 1 0" armature="0.0001"/>
         <inertial pos="0 0 0" mass="0.01" diaginertia="1.1311e-06 2.2472e-06 1.1311e-06"/>
         <geom name="k3_0_right_tyre" type="sphere" size="0.0212" contype="2" conaffinity="0" priority="1" condim="3" friction="0.45 0 0" group="3"/>
         <geom name="k3_0_right_rim" type="cylinder" size="0.0212 0.0015" zaxis="0 1 0" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>
       </body>
       <body name="k3_0_left_wheel" pos="0 0.04578 0">
-        <joint name="k3_0_left" type="hinge" axis="0 1 0"/>
+        <joint name="k3_0_left" type="hinge" axis="0 1 0" armature="0.0001"/>
         <inertial pos="0 0 0" mass="0.01" diaginertia="1.1311e-06 2.2472e-06 1.1311e-06"/>
         <geom name="k3_0_left_tyre" type="sphere" size="0.0212" contype="2" conaffinity="0" priority="1" condim="3" friction="0.45 0 0" group="3"/>
         <geom name="k3_0_left_rim" type="cylinder" size="0.0212 0.0015" zaxis="0 1 0" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>
@@ -86,12 +91,14 @@
     <!-- Wheel motors: velocity servos, torque = kv (w_set - w) clipped to +-0.057 N m
          (Webots RotationalMotor maxTorque 0.057), set-point limited to +-19.1 rad/s
          (Webots RotationalMotor maxVelocity 19.1; 0.405 m/s at the rim).
-         kv = 0.05 N m s/rad: ours (Webots' motor is an ideal velocity servo up to
-         maxTorque); time constant (m r^2 / 2) / kv ~ 3 ms for straight motion, torque
-         saturated for speed errors above 0.057 / 0.05 = 1.14 rad/s.
+         kv = 0.1 N m s/rad: ours (Webots' motor is an ideal velocity servo up to
+         maxTorque); time constant (m r^2 / 2 + armature) / kv ~ 3 ms for straight
+         motion, torque saturated for speed errors above 0.057 / 0.1 = 0.57 rad/s; being
+         proportional it leaves a steady error load torque / kv (about 0.5 % of the yaw
+         rate on a steady arc).
          reference.physics.wheel_speeds_from_unicycle scales both set-points together
          before they get here, so ctrlrange never clips. -->
-    <velocity name="k3_0_right_motor" joint="k3_0_right" kv="0.05" ctrlrange="-19.1 19.1" forcerange="-0.057 0.057" ctrllimited="true" forcelimited="true"/>
-    <velocity name="k3_0_left_motor" joint="k3_0_left" kv="0.05" ctrlrange="-19.1 19.1" forcerange="-0.057 0.057" ctrllimited="true" forcelimited="true"/>
+    <velocity name="k3_0_right_motor" joint="k3_0_right" kv="0.1" ctrlrange="-19.1 19.1" forcerange="-0.057 0.057" ctrllimited="true" forcelimited="true"/>
+    <velocity name="k3_0_left_motor" joint="k3_0_left" kv="0.1" ctrlrange="-19.1 19.1" forcerange="-0.057 0.057" ctrllimited="true" forcelimited="true"/>
   </actuator>
 </mujoco>
