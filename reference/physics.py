@@ -262,14 +262,18 @@ def wheel_speeds_from_unicycle(v, omega, params=KheperaParams(), *, saturate=Tru
     p = _params(params)
     v = as_array("v", v, (None,))
     omega = as_array("omega", omega, (v.shape[0],))
-    w = np.empty((v.shape[0], 2))
-    w[:, 0] = (v + p.half_axle * omega) / p.wheel_radius  # w_R
-    w[:, 1] = (v - p.half_axle * omega) / p.wheel_radius  # w_L
+    return _wheel_setpoints(v, omega, p, saturate)
+
+
+def _wheel_setpoints(v, omega, p, saturate=True):
+    """Unchecked body of :func:`wheel_speeds_from_unicycle` (Fig. 1 differential drive), for the plant's hot loop."""
+    w_r = (v + p.half_axle * omega) / p.wheel_radius
+    w_l = (v - p.half_axle * omega) / p.wheel_radius
     if saturate:
-        peak = np.max(np.abs(w), axis=1)
-        over = peak > p.max_wheel_speed
-        w[over] *= (p.max_wheel_speed / peak[over])[:, None]
-    return w
+        peak = np.maximum(np.abs(w_r), np.abs(w_l))
+        scale = np.minimum(1.0, p.max_wheel_speed / np.maximum(peak, 1e-300))  # same factor on both wheels
+        w_r, w_l = w_r * scale, w_l * scale
+    return np.stack((w_r, w_l), axis=1)
 
 
 def unicycle_from_wheel_speeds(wheels, params=KheperaParams()):
@@ -456,7 +460,7 @@ def build_scene_xml(n_robots, obstacles=None, params=KheperaParams(), *, obstacl
 
 def _yaw_from_quat(q):
     """Heading ``theta`` [rad] of Eq. (1) from unit quaternions ``(w, x, y, z)`` of shape (N, 4)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    w, x, y, z = q.T
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
@@ -521,6 +525,8 @@ class MujocoPlant:
         free = [_id(mujoco.mjtObj.mjOBJ_JOINT, f"k3_{i}_free") for i in range(n)]
         self._qpos_adr = np.array([m.jnt_qposadr[j] for j in free])
         self._qvel_adr = np.array([m.jnt_dofadr[j] for j in free])
+        self._xy_idx = self._qpos_adr[:, None] + np.arange(2)
+        self._quat_idx = self._qpos_adr[:, None] + np.arange(3, 7)
         self._body = np.array([_id(mujoco.mjtObj.mjOBJ_BODY, f"k3_{i}") for i in range(n)])
         self._wheel_dof = np.array(
             [[m.jnt_dofadr[_id(mujoco.mjtObj.mjOBJ_JOINT, f"k3_{i}_{side}")] for side in ("right", "left")]
@@ -530,6 +536,7 @@ class MujocoPlant:
             [[_id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"k3_{i}_{side}_motor") for side in ("right", "left")]
              for i in range(n)]
         )
+        self._act_flat = self._act.reshape(-1)
         # Geom classification for contact_count: robot index of each geom (-1 for the world).
         root_robot = -np.ones(m.nbody, dtype=int)
         root_robot[self._body] = np.arange(n)
@@ -609,9 +616,9 @@ class MujocoPlant:
         h = self.max_step
         full = int(math.floor(dt / h * (1 + 1e-9)))
         rest = dt - full * h
-        self._wheels = wheel_speeds_from_unicycle(v, omega, self.params)
+        self._wheels = _wheel_setpoints(v, omega, self.params)
         m, d = self._model, self._data
-        d.ctrl[self._act.reshape(-1)] = self._wheels.reshape(-1)
+        d.ctrl[self._act_flat] = self._wheels.reshape(-1)
         if full:
             self._mj.mj_step(m, d, nstep=full)
         if rest > 1e-12:  # [s] below this the remainder is rounding noise of the caller's time grid
@@ -624,11 +631,10 @@ class MujocoPlant:
     @property
     def poses(self):
         """Current poses ``(N, 3)``: wheel-axis centre ``r_x, r_y`` [m], heading ``theta`` in (-pi, pi] (Eq. (1))."""
-        q = np.asarray(self._data.qpos)
+        q = self._data.qpos
         out = np.empty((self.n_robots, 3))
-        idx = self._qpos_adr[:, None]
-        out[:, :2] = q[idx + np.arange(2)]
-        out[:, 2] = _yaw_from_quat(q[idx + np.arange(3, 7)])
+        out[:, :2] = q[self._xy_idx]
+        out[:, 2] = _yaw_from_quat(q[self._quat_idx])
         return out
 
     def wheel_speeds(self):
