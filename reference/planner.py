@@ -627,7 +627,7 @@ def _exit_parameter(p, n, r, c):
     P = p[:, None, :]
     Nn = n[:, None, :]
     moving = Nn != 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s1 = (lo - P) / Nn
         s2 = (hi - P) / Nn
     within = (P >= lo) & (P <= hi)
@@ -644,7 +644,7 @@ def _exit_parameter(p, n, r, c):
     disc = b * b - cc
     ok = disc >= 0.0
     sq = np.sqrt(np.where(ok, disc, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         root = np.where(b > 0.0, -cc / (b + sq), -b + sq)  # b + sq > 0 where b > 0
     best = np.maximum(best, np.where(ok, root, -np.inf).max(axis=1))
     return np.maximum(best, 0.0)
@@ -683,7 +683,7 @@ def _shift_out(p, v, n, ndot, r, c):
     g = g / np.linalg.norm(g, axis=1, keepdims=True)
     denom = np.einsum("ij,ij->i", g, N_)
     num = np.einsum("ij,ij->i", g, V + s[:, None] * ND)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         sdot = np.where(denom > 1e-12, -num / denom, 0.0)
     p = p.copy()
     v = v.copy()
