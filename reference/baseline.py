@@ -103,6 +103,7 @@ __all__ = [
     "certified_decay_rate",
     "verify_certificate",
     "synthesize",
+    "baseline_controller",
 ]
 
 METHODS = ("delay_dependent", "delay_independent")
@@ -1118,3 +1119,58 @@ def synthesize(
         n_solves=search.n_solves,
         certificate=cert,
     )
+
+
+# ---------------------------------------------------------------------------
+# the baseline as a controller of the closed loop (Fig. 6)
+# ---------------------------------------------------------------------------
+
+_TABLE_KEYS = ("method", "k_max", "tau")  # keys of a scenario's [baseline] table
+
+
+def baseline_controller(scenario, **options):
+    """The Fig. 6 comparison controller: fixed gains of Eq. (8) from :func:`synthesize` (Section 4).
+
+    Implements the Section 4 baseline for :func:`reference.simulation.simulate`:
+    the gains ``alpha, k`` of a :class:`BaselineDesign` for the scenario's
+    ``Lambda = lam I`` and ``N``, run as a
+    :class:`reference.simulation.FixedController` named ``"baseline"``.  The
+    design is attached as the controller's ``design`` attribute.
+
+    Parameters
+    ----------
+    scenario : reference.scenario.Scenario
+        Supplies ``controller.lam``, ``n_robots`` and the ``[baseline]`` table
+        (keys ``method``, ``k_max`` [1/s], ``tau`` [s]: the design delay,
+        default the paper's 0.05 s of Section 4).
+    **options
+        Override the table's keys; ``settings`` (:class:`LmiSettings`) too.
+
+    Returns
+    -------
+    reference.simulation.FixedController
+    """
+    from .exceptions import ScenarioError
+    from .simulation import FixedController
+
+    table = dict(getattr(scenario, "baseline", {}) or {})
+    unknown = sorted(set(table) - set(_TABLE_KEYS))
+    if unknown:
+        raise ScenarioError(f"baseline.{unknown[0]}: unknown key (expected one of {', '.join(_TABLE_KEYS)})")
+    bad = sorted(set(options) - set(_TABLE_KEYS) - {"settings"})
+    if bad:
+        raise ParameterError(f"{bad[0]}: unknown baseline option (expected one of {', '.join(_TABLE_KEYS)}, settings)")
+    cfg = {"method": "delay_dependent", "k_max": DEFAULT_K_MAX, "tau": PAPER_TAU}
+    cfg.update(table)
+    cfg.update({k: v for k, v in options.items() if k != "settings"})
+    design = synthesize(
+        lam=scenario.controller.lam,
+        tau=cfg["tau"],
+        n_robots=scenario.n_robots,
+        method=cfg["method"],
+        k_max=cfg["k_max"],
+        settings=options.get("settings", LmiSettings()),
+    )
+    ctrl = FixedController(design.alpha, design.k, name="baseline", status="baseline")
+    ctrl.design = design
+    return ctrl

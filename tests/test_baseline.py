@@ -7,6 +7,7 @@ at ``tau -> 0``, and the delay margin of ``s = lam + kappa e^{-s tau}``.
 """
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,9 +15,11 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 from scipy.special import lambertw
 
-from reference import ParameterError, ShapeError, SolverError, UnstableLambdaError
+from reference import ParameterError, ScenarioError, ShapeError, SolverError, UnstableLambdaError
 from reference.baseline import (
     LkCertificate,
+    LmiSettings,
+    baseline_controller,
     certified_decay_rate,
     characteristic_roots,
     check_lmi_delay_dependent,
@@ -336,3 +339,23 @@ def test_bad_input_raises_specific_errors():
         characteristic_roots([-1.0, -2.0, -3.0], np.eye(3), TAU, method="lambert")
     with pytest.raises(ParameterError, match="a"):
         lk_analysis(LAM, np.eye(N), TAU, -1.0)
+
+
+def _scenario(table):
+    return SimpleNamespace(controller=SimpleNamespace(lam=LAM), n_robots=N, baseline=table)
+
+
+def test_baseline_controller_runs_the_synthesized_gains_of_eq8():
+    fast = LmiSettings(eps_grid=(10.0,), golden_steps=0)
+    ctrl = baseline_controller(_scenario({"tau": 0.1, "k_max": 5.0}), settings=fast)
+    d = ctrl.design
+    assert ctrl.name == "baseline" and d.tau == 0.1 and d.k_max == 5.0
+    np.testing.assert_allclose(ctrl.K, d.K, atol=1e-12)
+    assert 0 < d.certified_decay <= exact_decay_rate(np.full(N, LAM), d.K, 0.1, method="spectral")
+
+
+def test_baseline_controller_rejects_unknown_table_keys_and_options():
+    with pytest.raises(ScenarioError, match="baseline.kmax"):
+        baseline_controller(_scenario({"kmax": 5.0}))
+    with pytest.raises(ParameterError, match="gain"):
+        baseline_controller(_scenario({}), gain=1.0)
