@@ -95,6 +95,9 @@ def test_eq15_has_no_solution_when_lambda_norm_at_most_one(L):
     assert not eq15(-L, 1e-3).holds
     with pytest.raises(ConditionError, match="Eq. \\(15\\) needs"):
         max_sampling_interval(-L)
+    with pytest.raises(ConditionError, match="Eq. \\(29\\) has no solution"):
+        max_delay(-L, 1e-3)
+    assert not eq29(1e9, -L, 1.0, 1e-3, 0.0).holds
 
 
 def test_eq15_uses_the_spectral_norm_of_lambda():

@@ -18,10 +18,12 @@ neg = st.floats(-30, -0.01, allow_nan=False, allow_infinity=False)
 def loops(draw, min_n=1, max_n=6):
     """A formation state and gains: q, qd now and delayed, qd_dot (N, 2); alpha (N,); k (N, N); lam (N,)."""
     n = draw(st.integers(min_n, max_n))
-    a = lambda shape, el=val: draw(arrays(float, shape, elements=el))  # noqa: E731
+    flat = draw(arrays(float, 10 * n + n + n * n, elements=val))  # one draw, sliced: fast generation
+    lam = draw(arrays(float, n, elements=neg))
+    xy = flat[: 10 * n].reshape(5, n, 2)
     return dict(
-        q=a((n, 2)), qd=a((n, 2)), q_del=a((n, 2)), qd_del=a((n, 2)), qd_dot=a((n, 2)),
-        alpha=a(n), k=a((n, n)), lam=a(n, neg),
+        q=xy[0], qd=xy[1], q_del=xy[2], qd_del=xy[3], qd_dot=xy[4],
+        alpha=flat[10 * n: 11 * n], k=flat[11 * n:].reshape(n, n), lam=lam,
     )
 
 
