@@ -82,7 +82,7 @@ from threadpoolctl import threadpool_limits
 
 from ._checks import as_array, lambda_vector, nonnegative, positive
 from .error_dynamics import gains_from_matrix
-from .exceptions import ParameterError, ShapeError, SolverError
+from .exceptions import NonFiniteError, ParameterError, ShapeError, SolverError
 
 __all__ = [
     "METHODS",
@@ -297,7 +297,7 @@ def lambert_roots(lam, kappa, tau, branches=_BRANCHES):
     if kap.ndim > 1:
         raise ShapeError(f"kappa: expected a scalar or a (M,) vector, got shape {kap.shape}")
     if not np.all(np.isfinite(kap)):
-        raise ParameterError(f"kappa: expected finite values, got {kap}")
+        raise NonFiniteError(f"kappa: expected finite values, got {kap}")
     branches = [int(b) for b in branches]
     if not branches:
         raise ParameterError("branches: expected at least one Lambert-W branch, got none")
