@@ -613,41 +613,49 @@ def nearest_point(points, rect):
 
 
 def _exit_parameter(p, n, r, c):
-    """Exit parameter of the rays ``p + s n`` (``p, n (M, 2)``, unit ``n``) from the zone ``R + B(c)``.
+    """Exit parameter of the rays ``p + s n`` (``p (M, 2)`` inside the zone, unit ``n``) from ``R + B(c)``.
 
-    The closed zone is the union of two slabs (``[xmin - c, xmax + c] x [ymin, ymax]``
-    and ``[xmin, xmax] x [ymin - c, ymax + c]``) and four corner discs of radius
-    ``c``; the exit of a ray from a convex union is the largest exit of its
-    pieces (pieces the line misses contribute ``-inf``).  Clipped at 0.
+    Closed form.  Let ``e`` be the point where the ray leaves the bounding box
+    ``[xmin - c, xmax + c] x [ymin - c, ymax + c]`` of the zone.  If ``e`` lies
+    on a flat part of the zone boundary it is the exit.  Otherwise ``e`` lies in
+    a corner cell (outside both ``[xmin, xmax]`` and ``[ymin, ymax]``); the part
+    of the ray between the zone exit and ``e`` is outside the convex zone but
+    inside the box, so it lies in that one corner cell, and the zone exit is the
+    upper root of ``|p + s n - k| = c`` for that cell's rectangle corner ``k``.
     """
     x0, y0, x1, y1 = r
-    # slabs, by the slab method: lo/hi (2 boxes, 2 axes)
-    lo = np.array([[x0 - c, y0], [x0, y0 - c]])
-    hi = np.array([[x1 + c, y1], [x1, y1 + c]])
-    P = p[:, None, :]
-    Nn = n[:, None, :]
-    moving = Nn != 0.0
+    px, py = p[:, 0], p[:, 1]
+    nx, ny = n[:, 0], n[:, 1]
+    # offsets beyond the face the ray heads for, formed like rect_distance's (consistent rounding)
+    ux = np.where(nx >= 0, px - x1, x0 - px)
+    uy = np.where(ny >= 0, py - y1, y0 - py)
+    ax, ay = np.abs(nx), np.abs(ny)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        s1 = (lo - P) / Nn
-        s2 = (hi - P) / Nn
-    within = (P >= lo) & (P <= hi)
-    a_lo = np.where(moving, np.minimum(s1, s2), np.where(within, -np.inf, np.inf))
-    a_hi = np.where(moving, np.maximum(s1, s2), np.where(within, np.inf, -np.inf))
-    s_lo = a_lo.max(axis=2)
-    s_hi = a_hi.min(axis=2)
-    best = np.where(s_lo <= s_hi, s_hi, -np.inf).max(axis=1)
-    # corner discs: upper root of s^2 + 2 b s + cc = 0 (numerically stable form)
-    K = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]])
-    D = P - K[None, :, :]
-    b = np.einsum("mkj,mj->mk", D, n)
-    cc = np.einsum("mkj,mkj->mk", D, D) - c * c
-    disc = b * b - cc
-    ok = disc >= 0.0
-    sq = np.sqrt(np.where(ok, disc, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        root = np.where(b > 0.0, -cc / (b + sq), -b + sq)  # b + sq > 0 where b > 0
-    best = np.maximum(best, np.where(ok, root, -np.inf).max(axis=1))
-    return np.maximum(best, 0.0)
+        tx = np.where(ax > 0, (c - ux) / ax, np.inf)
+        ty = np.where(ay > 0, (c - uy) / ay, np.inf)
+    s = np.maximum(np.minimum(tx, ty), 0.0)
+    # where the box exit lies: beyond the x faces of R (wx > 0) and/or the y faces (wy > 0)
+    wx = ux + s * ax
+    wy = uy + s * ay
+    wx = np.maximum(wx, np.where(nx >= 0, x0 - px, px - x1) - s * ax)
+    wy = np.maximum(wy, np.where(ny >= 0, y0 - py, py - y1) - s * ay)
+    corner = (wx > 0) & (wy > 0)
+    if np.any(corner):
+        j = np.flatnonzero(corner)
+        ex = px[j] + s[j] * nx[j]
+        ey = py[j] + s[j] * ny[j]
+        kx = np.where(ex > 0.5 * (x0 + x1), x1, x0)
+        ky = np.where(ey > 0.5 * (y0 + y1), y1, y0)
+        dx = px[j] - kx
+        dy = py[j] - ky
+        b = nx[j] * dx + ny[j] * dy
+        cc = dx * dx + dy * dy - c * c
+        sq = np.sqrt(np.maximum(b * b - cc, 0.0))
+        # numerically stable upper root of s^2 + 2 b s + cc = 0 (b + sq > 0 where b > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.where(b > 0.0, -cc / (b + sq), -b + sq)
+        s[j] = root
+    return np.maximum(s, 0.0)
 
 
 def _shift_out(p, v, n, ndot, r, c):
@@ -655,6 +663,7 @@ def _shift_out(p, v, n, ndot, r, c):
 
     Returns new arrays (inputs not modified) and the shift ``s (M,)``.
     """
+    x0, y0, x1, y1 = r
     d = _rect_dist(p, r)
     inside = d < c
     s_full = np.zeros(p.shape[0])
@@ -663,32 +672,47 @@ def _shift_out(p, v, n, ndot, r, c):
     idx = np.flatnonzero(inside)
     P, N_, V, ND = p[idx], n[idx], v[idx], ndot[idx]
     s = _exit_parameter(P, N_, r, c)
-    scale = 1.0 + np.max(np.abs(P), axis=1) + float(np.max(np.abs(r))) + c + s
+    scale = 1.0 + np.abs(P).max(axis=1) + float(np.abs(r).max()) + c + s
     margin = _MARGIN_ULPS * np.finfo(float).eps * scale
     s = s + margin
-    E = P + s[:, None] * N_
-    for _ in range(12):
-        bad = _rect_dist(E, r) < c
-        if not np.any(bad):
-            break
-        margin = np.where(bad, margin * 8.0, margin)
-        s = np.where(bad, s + margin, s)
-        E = P + s[:, None] * N_
-    else:
-        raise SolverError(
-            f"clearance_shift: exit point still inside the clearance zone c={c} after 12 margin increases (rect {r.tolist()})"
-        )
-    # exact derivative of s from dist(p + s n, R) = c (implicit function theorem)
-    g = E - _nearest(E, r)
-    g = g / np.linalg.norm(g, axis=1, keepdims=True)
-    denom = np.einsum("ij,ij->i", g, N_)
-    num = np.einsum("ij,ij->i", g, V + s[:, None] * ND)
+
+    def clearance_of(s_):
+        E_ = P + s_[:, None] * N_
+        gx_ = E_[:, 0] - np.clip(E_[:, 0], x0, x1)
+        gy_ = E_[:, 1] - np.clip(E_[:, 1], y0, y1)
+        return E_, gx_, gy_, np.hypot(gx_, gy_)
+
+    E, gx, gy, dist = clearance_of(s)
+    bad = dist < c
+    if np.any(bad):
+        # rounding disagreed with the closed form (a ray grazing a face): bisect on the distance itself;
+        # `hi` starts outside the zone (farther than 2 c + diam(R) from a point of the zone)
+        lo = s[bad]
+        hi = lo + 2.0 * c + math.hypot(x1 - x0, y1 - y0) + 1.0
+        Pb, Nb = P[bad], N_[bad]
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if not np.any((mid > lo) & (mid < hi)):
+                break
+            inside_mid = _rect_dist(Pb + mid[:, None] * Nb, r) < c
+            lo = np.where(inside_mid, mid, lo)
+            hi = np.where(inside_mid, hi, mid)
+        s[bad] = hi
+        E, gx, gy, dist = clearance_of(s)
+    if np.any(dist < c):
+        raise SolverError(f"clearance_shift: exit point inside the clearance zone c={c} after bisection (rect {r.tolist()})")
+    # exact derivative of s from dist(p + s n, R) = c (implicit function theorem); g = outward unit normal at E
+    gx = gx / dist
+    gy = gy / dist
+    denom = gx * N_[:, 0] + gy * N_[:, 1]
+    W = V + s[:, None] * ND
+    num = gx * W[:, 0] + gy * W[:, 1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         sdot = np.where(denom > 1e-12, -num / denom, 0.0)
     p = p.copy()
     v = v.copy()
     p[idx] = E
-    v[idx] = V + sdot[:, None] * N_ + s[:, None] * ND
+    v[idx] = W + sdot[:, None] * N_
     s_full[idx] = s
     return p, v, s_full
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
+from scipy.optimize import minimize_scalar
 
 from reference.exceptions import NonFiniteError, ParameterError, ShapeError
 from reference.planner import (
@@ -257,8 +258,15 @@ def test_bad_rectangles_raise_naming_the_argument():
         Planner([LinePath((0, 0), (1, 0), 1)], [[0, 2, 1, 1]], 0.5, 1.0)
 
 
-@given(rects, st.floats(-10, 10), st.floats(-10, 10), st.floats(-math.pi, math.pi), st.floats(0.05, 3))
-def test_clearance_shift_is_minimal_and_clears(r, x, y, ang, c):
+@given(rects, st.floats(-0.3, 1.3), st.floats(-0.3, 1.3), st.floats(-math.pi, math.pi), st.floats(0.05, 3))
+@example(np.array([0.0, 0.0, 2.0, 1.0]), -0.2, 0.5, -math.pi / 2, 1.0)  # ray runs down the face x = x0 - c ...
+@example(np.array([0.0, 0.0, 2.0, 1.0]), 0.5, 0.5, math.pi / 4, 1.0)  # ... from inside R, diagonally
+@example(np.array([1.0, 1.0, 1.0, 1.0]), 0.5, 0.5, 0.0, 0.5)  # point obstacle (a disc zone)
+@example(np.array([0.0, 0.5, 0.0, 0.5]), 0.5, 0.0, 0.0, 0.05)  # on the zone boundary, ray tangent to it
+def test_clearance_shift_is_minimal_and_clears(r, fx, fy, ang, c):
+    # the point is drawn in the zone's bounding box (fractions fx, fy of it, with a margin around)
+    x = r[0] - c + fx * (r[2] - r[0] + 2 * c)
+    y = r[1] - c + fy * (r[3] - r[1] + 2 * c)
     p = np.array([[x, y]])
     n = np.array([[math.cos(ang), math.sin(ang)]])
     s = clearance_shift(p, n, r, c)[0]
@@ -268,8 +276,9 @@ def test_clearance_shift_is_minimal_and_clears(r, x, y, ang, c):
         assert s == 0
     else:
         # minimal: every shorter shift along n leaves the point in the zone (dense check)
-        ss = np.linspace(0, s, 401)[:-1] * (1 - 1e-9)
-        assert np.all(rect_distance(p + ss[:, None] * n, r) < c)
+        # (to rounding: a ray grazing the zone from a point on its boundary gets a shift of ~sqrt(eps c))
+        ss = np.linspace(0, s, 2001)[:-1] * (1 - 1e-9)
+        assert np.all(rect_distance(p + ss[:, None] * n, r) < c + 1e-14 * (1 + c))
 
 
 # ---------------------------------------------------------------------------
@@ -280,6 +289,7 @@ def test_clearance_shift_is_minimal_and_clears(r, x, y, ang, c):
 @example((LinePath((0, 0), (10, 0), 10.0), np.array([[4.5, -0.5, 5.5, 0.5]]), 1.0))  # centre on the path
 @example((ArcPath((0, 0), 3.0, 0, 720, 10.0), np.array([[2.5, -0.5, 3.5, 0.5]]), 0.5))  # two laps
 @example((LinePath((0, 0), (10, 0), 10.0), np.array([[5.0, 0.0, 5.0, 0.0]]), 0.7))  # point obstacle on path
+@example((LinePath((4.0, 0.0), (5.0, 2.5642421073541254e-77), 1.0), np.array([[4.0, -0.5, 4.0, 1.5]]), 0.1))
 def test_corrected_path_keeps_clearance_from_detected_rectangle(sc):
     path, rects, c = sc
     pl = make_planner(path, rects, c)
@@ -319,24 +329,30 @@ def test_shift_is_along_the_normal_towards_the_chosen_side(sc):
 @given(scenario())
 @example((LinePath((0, 0), (10, 0), 10.0), np.array([[4.5, -0.5, 5.5, 0.5]]), 1.0))  # tie -> left
 @example((LinePath((0, 0), (10, 0), 10.0), np.array([[4.5, 0.1, 5.5, 0.5]]), 1.0))  # centre left -> right
+@example((ArcPath((0, 0), 2.0, 0.0, 73.0, 1.0), np.array([[1.85862792, 0.73858125, 1.85862792, 0.73858125]]), 1.0))
 def test_side_is_away_from_rectangle_centre_at_closest_approach(sc):
     path, rects, c = sc
     r = rects[0]
     z = np.array([(r[0] + r[2]) / 2, (r[1] + r[3]) / 2])
+    # oracle: closest approach on a dense grid, refined by a bounded scalar minimisation
     ts = np.linspace(0, path.duration, 20001)
-    P = path.position(ts)
-    k = int(np.argmin(np.linalg.norm(P - z, axis=1)))
-    tan = path.tangent(ts[k])
-    w = tan[0] * (z[1] - P[k, 1]) - tan[1] * (z[0] - P[k, 0])
+    d = np.linalg.norm(path.position(ts) - z, axis=1)
+    k = int(np.argmin(d))
+    # a grid oracle cannot pick between two distinct nearly tied closest approaches
+    far_ties = np.abs(ts - ts[k]) > 2 * path.duration / 20000
+    assume(not np.any(far_ties & (d < d[k] + 1e-6)))
+    lo, hi = ts[max(k - 1, 0)], ts[min(k + 1, len(ts) - 1)]
+    res = minimize_scalar(lambda u: float(np.linalg.norm(path.position(u) - z)), bounds=(lo, hi),
+                          method="bounded", options={"xatol": 1e-13})
+    t_star = res.x if res.fun < d[k] else ts[k]
+    p_star = path.position(t_star)
+    tan = path.tangent(t_star)
+    w = tan[0] * (z[1] - p_star[1]) - tan[1] * (z[0] - p_star[0])
     pl = Planner([path], rects, 0.0, c)
-    if abs(w) < 1e-9:
-        # exact ties by construction only (the oracle grid is too coarse to decide near-ties)
-        if np.linalg.norm(P[k] - z) < 1e-12:
-            assert pl.planned_sides[0, 0] == 1
+    if np.linalg.norm(p_star - z) < 1e-12:
+        assert pl.planned_sides[0, 0] == 1  # centre on the path: tie -> left
         return
-    # a dense-grid oracle can disagree only if two distinct closest approaches nearly tie
-    d = np.linalg.norm(P - z, axis=1)
-    assume(np.sum(d < d.min() + path.length * 1e-3) < 0.01 * len(ts))
+    assume(abs(w) > 1e-8)  # the oracle's precision
     assert pl.planned_sides[0, 0] == (-1 if w > 0 else 1)
 
 
@@ -376,6 +392,8 @@ def _refine_jump(pl, ta, tb, iters=60):
 
 @given(scenario())
 @example((LinePath((0, 0), (10, 0), 10.0), np.array([[4.7, -0.1, 5.3, 0.5]]), 1.0))  # head-on entry
+# a ray grazing the zone's face x = 4.1 where rounding puts the path 4e-16 inside (closed form vs. distance)
+@example((LinePath((4.0, 0.0), (5.0, 2.5642421073541254e-77), 1.0), np.array([[4.0, -0.5, 4.0, 1.5]]), 0.1))
 def test_corrected_path_continuous_except_at_head_on_zone_crossings(sc):
     path, rects, c = sc
     pl = make_planner(path, rects, c)
