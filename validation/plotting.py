@@ -1,0 +1,54 @@
+"""Shared drawing helpers for the validation figures (paths, obstacles, robots with their Rc1 discs)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
+ROBOT_COLOURS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan"]
+
+
+def colour(i):
+    return ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+
+
+def draw_obstacles(ax, obstacles, clearance=None):
+    for k, (x0, y0, x1, y1) in enumerate(np.asarray(obstacles).reshape(-1, 4)):
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.25", zorder=3, label="obstacle" if k == 0 else None))
+
+
+def draw_robots(ax, q, rc1=None, alpha=1.0, labels=True):
+    for i, p in enumerate(q):
+        ax.plot(*p, "o", color=colour(i), ms=5, alpha=alpha, zorder=5)
+        if rc1:
+            # a disc of radius Rc1/2 around each robot: two discs overlap exactly when ||q_i - q_j|| < Rc1
+            ax.add_patch(Circle(p, rc1 / 2, fill=False, color=colour(i), alpha=0.6 * alpha, lw=1.0, zorder=4))
+
+
+def paths_figure(res, path, title=None):
+    """Desired (original and corrected) paths, actual paths and obstacles of one run."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    n = res.q.shape[1]
+    from reference.simulation import build_paths
+
+    tt = np.linspace(0.0, res.scenario.duration, 800)
+    for i, p in enumerate(build_paths(res.scenario)):
+        pos = p.position(tt)
+        ax.plot(pos[:, 0], pos[:, 1], "--", color=colour(i), lw=0.8, alpha=0.6, label="desired (original)" if i == 0 else None)
+    for i in range(n):
+        ax.plot(res.qd[:, i, 0], res.qd[:, i, 1], ":", color=colour(i), lw=1.2, label="desired (corrected)" if i == 0 else None)
+        ax.plot(res.q[:, i, 0], res.q[:, i, 1], "-", color=colour(i), lw=1.5, label=f"robot {i}")
+    draw_obstacles(ax, res.scenario.obstacles)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower center", ncol=3)
+    ax.set_title(title or f"{res.controller}: paths and obstacles")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
