@@ -52,3 +52,39 @@ def paths_figure(res, path, title=None):
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- helpers of the Section 4 figures
+
+
+def draw_clearance(ax, obstacles, clearance, **kw):
+    """Outline of each obstacle's clearance zone ``dist(p, R) < c`` (a rounded rectangle, Section 2)."""
+    from matplotlib.patches import FancyBboxPatch
+
+    style = dict(fill=False, ls=":", lw=0.8, color="0.45", zorder=2)
+    style.update(kw)
+    for k, (x0, y0, x1, y1) in enumerate(np.asarray(obstacles).reshape(-1, 4)):
+        ax.add_patch(FancyBboxPatch((x0, y0), x1 - x0, y1 - y0, boxstyle=f"round,pad={clearance},rounding_size={clearance}",
+                                    label="clearance zone" if k == 0 else None, **style))
+
+
+def draw_original_paths(ax, scenario, t_end=None, **kw):
+    """The original desired paths of Fig. 3, dashed, one colour per robot."""
+    from reference.simulation import build_paths
+
+    t_end = scenario.duration if t_end is None else t_end
+    tt = np.linspace(0.0, t_end, 800)
+    style = dict(ls="--", lw=0.9, alpha=0.7)
+    style.update(kw)
+    for i, p in enumerate(build_paths(scenario)):
+        pos = np.asarray(p.position(tt))
+        ax.plot(pos[:, 0], pos[:, 1], color=colour(i), label="desired path (original)" if i == 0 else None, **style)
+
+
+def equal_axes(ax, grid=True):
+    """Equal aspect, metre labels and a light grid."""
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if grid:
+        ax.grid(alpha=0.3)
