@@ -1,0 +1,913 @@
+"""The model predictive controller of Eqs. (21)-(25) that chooses the gains of Eq. (8) online.
+
+Section 3 of the paper.  At every sampling instant the central controller
+solves
+
+.. math::
+    \\min_K \\int_t^{t+T_p} E^T Q E \\, ds + \\mu \\|E_{t+T_p}\\|^2      \\qquad (21)
+
+subject to the delayed error dynamics (22) (= Eq. (13)), the obstacle and
+pair constraints (23), (24) at every predicted sample, and the terminal
+constraint (25) ``||E_{t+Tp}|| <= gamma`` with ``gamma`` from Eq. (28) and
+``mu`` from Eq. (29).  Remark 1: the problem is solved on the zero-order-hold
+discretization of Eq. (13) (:mod:`reference.error_dynamics`).
+
+What the predictor starts from (Fig. 2)
+---------------------------------------
+The controller does not know ``E(t)``: it holds, per robot, a sample that is
+``tau_ac`` old, and it knows the inputs it already sent that are still in
+the buffers or acting.  :meth:`MPCController.step` reconstructs ``E`` from
+the newest samples forward to the current tick with those in-flight inputs
+(per robot, the error obeys ``e' = lambda e + u_c``), and the new gains act
+only from ``t + tau_ca_bar`` on.  Future inputs are ``u[n] = K_n E[n - m]``
+with ``m`` the measurement age in ticks.
+
+Decision variables, cost and constraints (discrete form)
+--------------------------------------------------------
+The gains are piecewise constant over *blocks* of ticks aligned to absolute
+time (so a solution shifted by one tick is again a point of the next
+problem: the candidate of the proof of Theorem 1, Eq. (A.5)).  The
+variables are the entries of the block matrices ``K_b`` (Eq. (14) is a
+bijection, so optimizing ``K`` is optimizing ``alpha_i, k_ij``); off-diagonal
+couplings are only kept for pairs that can interact within the horizon.
+
+* cost: ``delta * sum_n q ||E[n]||^2`` (the integral of Eq. (21)) + terminal
+  cost + ``rho * delta * sum_n ||K_{b(n)}||_F^2`` (``rho = 0`` in the paper);
+* pair and obstacle constraints of Eqs. (23)-(24) at every predicted tick,
+  with a safety margin; only those that can come near activity enter the
+  problem, and the full set is re-checked on the answer;
+* terminal constraint of Eq. (25) on the Euclidean norm of the stacked
+  error over the terminal window (the reading under which Lemma 1 holds).
+
+Two settings (``paper_notes.md`` explains each choice):
+
+``paper``
+    As published: ``Tp = 0.1 s``, one ``K`` over the horizon, the terminal
+    cost ``mu ||E_{t+Tp}||_{l2}^2`` over the window ``[t+Tp-tau, t+Tp]``
+    with ``mu`` from Eq. (29), the hard terminal constraint with ``gamma``
+    from Eq. (28), no penalty on ``K``, and ``K = 0`` (the feasible candidate
+    of the proof) when the problem is infeasible -- in particular whenever
+    ``gamma <= 0``.
+``corrected``
+    What keeps the guarantee in the paper's own scenario: a long horizon,
+    gains varying over the horizon in blocks, the terminal constraint kept
+    only where ``gamma > 0`` (the path constraints stay hard at every
+    sample), the exact cost-to-go of the ``K = 0`` tail as terminal cost, a
+    small penalty on ``K``, and the shifted previous plan as fallback.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .conditions import mu_lower_bound, max_sampling_interval, max_delay
+from .constraints import gamma_bound, obstacle_distance, obstacle_distance_gradient
+from .error_dynamics import gains_from_matrix, zoh_discretize
+from .exceptions import ConditionError, ParameterError, ScenarioError
+from .simulation import ControlOutput
+
+__all__ = [
+    "MPCSettings",
+    "settings_for",
+    "Predictor",
+    "MPCProblem",
+    "MPCController",
+    "STATUSES",
+]
+
+#: Per-tick statuses (counted in ``metrics.json``).
+STATUSES = (
+    "solved",  # SLSQP converged to a feasible point; gamma > 0: Lemma 1 / Theorem 1 apply
+    "solved:gamma<=0",  # feasible answer, but gamma <= 0: no terminal set, no guarantee
+    "infeasible:fallback=zero",  # no feasible point found; K = 0 applied (paper)
+    "infeasible:fallback=shifted",  # no feasible point found; previous plan shifted by a tick
+    "infeasible:fallback=least-violation",  # nothing feasible; the least-violating candidate
+    "cap:best-feasible",  # iteration/time cap reached; best feasible point seen so far
+    "solver-error:fallback",  # the solver raised; documented fallback applied
+    "no-measurement",  # some robot has not reported yet; K = 0
+)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Settings of the MPC (Eqs. (21)-(25), Remark 1); see :func:`settings_for`.
+
+    Attributes
+    ----------
+    setting : str
+        ``"paper"`` or ``"corrected"``.
+    horizon : float
+        Prediction horizon ``Tp`` [s].
+    block : float
+        Length of a gain block [s]; ``>= horizon`` means one ``K`` over the horizon.
+    terminal : str
+        ``"hard"`` (always, paper) or ``"if-gamma-positive"``.
+    terminal_cost : str
+        ``"eq29"`` (``mu`` of Eq. (29) on the window l2 norm) or ``"cost-to-go"``.
+    mu : float or None
+        Terminal weight; ``None``: ``1.01 *`` the bound of Eq. (29).
+    gain_penalty : float
+        ``rho`` [s^2 m^2 per (1/s)^2 ... i.e. cost units * s^2]: weight of ``||K||_F^2`` per second of use.
+    gain_bound : float
+        ``|K_ij| <= gain_bound`` [1/s].
+    margin : float
+        Added to ``Rc1`` and ``Rc2`` in the predicted constraints [m].
+    fallback : str
+        ``"zero"`` (the proof's candidate K = 0) or ``"shifted"`` (previous plan).
+    maxiter : int
+        SLSQP iteration cap per tick.
+    time_budget : float
+        Wall-time cap per tick [s]; the best feasible point seen is used.
+    ftol : float
+        SLSQP tolerance on the (scaled) cost.
+    prune : float
+        Constraints whose predicted value exceeds this [m] at the warm start are left out (re-checked after).
+    couple : float
+        Pairs whose desired distance stays above ``Rc1 + couple`` [m] over the horizon get no coupling gains.
+    feas_tol : float
+        A point counts as feasible when no constraint is violated by more than this [m] (re-checked on the
+        full constraint set; much smaller than ``margin``).
+    """
+
+    setting: str = "corrected"
+    horizon: float = 1.2
+    block: float = 0.3
+    terminal: str = "if-gamma-positive"
+    terminal_cost: str = "cost-to-go"
+    mu: float | None = None
+    gain_penalty: float = 1e-7
+    gain_bound: float = 40.0
+    margin: float = 0.01
+    fallback: str = "shifted"
+    maxiter: int = 20
+    time_budget: float = 0.035
+    ftol: float = 1e-4
+    prune: float = 0.2
+    couple: float = 0.3
+    feas_tol: float = 1e-4
+
+
+_PAPER = dict(
+    setting="paper",
+    horizon=0.1,
+    block=1e9,
+    terminal="hard",
+    terminal_cost="eq29",
+    mu=None,
+    gain_penalty=0.0,
+    gain_bound=1e3,
+    margin=0.0,
+    fallback="zero",
+    maxiter=40,
+    time_budget=0.04,
+    ftol=1e-9,
+    prune=1e9,
+    couple=1e9,
+    feas_tol=1e-6,
+)
+
+
+def settings_for(setting=None, table=None, controller=None):
+    """The MPC settings of a named setting, overridden by a scenario's ``[mpc]`` table (Eqs. (21)-(25)).
+
+    A setting supplies the defaults for what the file leaves out; what the
+    file states wins.  For ``paper``, ``horizon`` defaults to the scenario's
+    ``[controller] horizon`` (the paper's Tp).
+
+    Parameters
+    ----------
+    setting : str, optional
+        ``"paper"`` or ``"corrected"``; overrides ``table["setting"]``.
+    table : dict, optional
+        The ``[mpc]`` table.
+    controller : reference.scenario.ControllerParams, optional
+
+    Returns
+    -------
+    MPCSettings
+    """
+    table = dict(table or {})
+    name = setting or table.pop("setting", "corrected")
+    table.pop("setting", None)
+    if name not in ("paper", "corrected"):
+        raise ScenarioError(f"mpc.setting: expected 'paper' or 'corrected', got {name!r}")
+    base = MPCSettings() if name == "corrected" else MPCSettings(**_PAPER)
+    if name == "paper" and controller is not None:
+        base = replace(base, horizon=controller.horizon)
+    known = {f.name: f.type for f in fields(MPCSettings)}
+    over = {}
+    for key, val in table.items():
+        if key not in known or key == "setting":
+            raise ScenarioError(f"mpc.{key}: unknown key (expected one of {', '.join(sorted(k for k in known if k != 'setting'))})")
+        default = getattr(base, key)
+        if isinstance(default, str):
+            choices = {"terminal": ("hard", "if-gamma-positive"), "terminal_cost": ("eq29", "cost-to-go"), "fallback": ("zero", "shifted")}[key]
+            if val not in choices:
+                raise ScenarioError(f"mpc.{key}: expected one of {choices}, got {val!r}")
+        elif key == "maxiter":
+            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+                raise ScenarioError(f"mpc.maxiter: expected an integer >= 1, got {val!r}")
+        elif key == "mu" and val is None:
+            pass
+        else:
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+                raise ScenarioError(f"mpc.{key}: expected a finite number, got {val!r}")
+            if val < 0 or (val == 0 and key in ("horizon", "block", "gain_bound", "time_budget", "ftol")):
+                raise ScenarioError(f"mpc.{key}: expected > 0, got {val!r}")
+            val = float(val)
+        over[key] = val
+    return replace(base, setting=name, **over)
+
+
+# ----------------------------------------------------------------------------- prediction with sensitivities
+
+
+class Predictor:
+    """Predicted errors of the sampled delay loop and their sensitivities to the gains (Eq. (22), Remark 1).
+
+    The recursion of :func:`reference.error_dynamics.predict`,
+    ``E[n+1] = A_d E[n] + G_0 u[n-m] + G_1 u[n-m-1]``,
+    ``u[n] = K_{b(n)} E[n - m_meas]``, evaluated together with the forward
+    sensitivities ``dE[n] / d theta`` for the gain parameters ``theta``.
+    Because the loop delay spans ``m + m_meas + 1`` ticks, that many ticks
+    are advanced in one vectorized step.
+
+    Parameters
+    ----------
+    model : reference.error_dynamics.DiscreteDelayModel
+    m_meas : int
+        Measurement age [ticks].
+    steps : int
+        Number of predicted ticks ``H``.
+    block_of_tick : ndarray, shape (H,) of int
+        Gain block of the input computed at each future tick; ``-1`` = zero gains.
+    params : ndarray, shape (P, 3) of int
+        ``(block, i, j)`` of each parameter: ``K_block[i, j] = theta_p``.
+    """
+
+    def __init__(self, model, m_meas, steps, block_of_tick, params):
+        self.model = model
+        self.n = model.n_robots
+        self.m = model.m
+        self.mm = int(m_meas)
+        self.H = int(steps)
+        self.bt = np.asarray(block_of_tick, int)
+        self.params = np.asarray(params, int).reshape(-1, 3)
+        self.P = len(self.params)
+        self.nb = int(self.bt.max()) + 1 if self.H and self.bt.max() >= 0 else 0
+        self.C = max(1, self.m + self.mm + 1)
+        # history offsets: E indices start at tick -mm, u indices at tick -(m+1)
+        self.e0 = self.mm
+        self.u0 = self.m + 1
+        lam = model.lam
+        C = self.C
+        j = np.arange(1, C + 1)
+        # E[c + j] = Ad^j E[c] + sum_{l < j} Ad^{j-1-l} W[c + l]
+        self.powA = model.Ad[None, :] ** j[:, None]  # (C, N)
+        L = np.zeros((C, C, self.n))
+        for a in range(C):
+            for b in range(a + 1):
+                L[a, b] = model.Ad ** (a - b)
+        self.conv = L  # (C, C, N): row a = step j=a+1, col b = W index l=b
+        self.G0 = model.G0
+        self.G1 = model.G1
+        # parameter one-hot maps
+        self.p_block = self.params[:, 0]
+        self.p_row = self.params[:, 1]
+        self.p_col = self.params[:, 2]
+        self.R = np.zeros((self.n, self.P))
+        if self.P:
+            self.R[self.p_row, np.arange(self.P)] = 1.0
+        self._pidx = np.arange(self.P)
+        # equal lambda_i (the paper's Lambda = lambda I): scalar coefficients, one BLAS call per chunk
+        self.scalar = bool(np.all(model.lam == model.lam[0]))
+        self.powA_s = float(model.Ad[0]) ** j
+        self.conv_s = np.tril(float(model.Ad[0]) ** np.maximum(np.subtract.outer(np.arange(C), np.arange(C)), 0))
+        # mask[n, p] = 1 if the input at tick n uses parameter p
+        self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((self.H, 0))
+
+    def gains(self, theta):
+        """Block matrices ``K_b`` (nb, N, N) from ``theta`` (Eq. (14) entries) (Remark 1)."""
+        K = np.zeros((max(self.nb, 1), self.n, self.n))
+        if self.P:
+            K[self.p_block, self.p_row, self.p_col] = theta
+        return K
+
+    def run(self, theta, E_hist, u_hist, sens=True):
+        """Predict ``E[1..H]`` and (optionally) ``dE/dtheta`` (Eq. (22) discretized, Remark 1).
+
+        Parameters
+        ----------
+        theta : ndarray, shape (P,)
+        E_hist : ndarray, shape (m_meas + 1, N, 2)
+            Errors at ticks ``-m_meas..0``.
+        u_hist : ndarray, shape (m + 1, N, 2)
+            Inputs sent at ticks ``-(m+1)..-1``.
+        sens : bool
+            Also compute the sensitivities.
+
+        Returns
+        -------
+        E : ndarray, shape (H + 1, N, 2)
+            Ticks ``0..H``.
+        S : ndarray, shape (H + 1, N, 2, P) or None
+        U : ndarray, shape (H, N, 2)
+            Inputs computed at ticks ``0..H-1``.
+        """
+        n, H, P, C = self.n, self.H, self.P, self.C
+        mm, m = self.mm, self.m
+        Kb = self.gains(theta)
+        Kt = np.zeros((H, n, n))
+        act = self.bt >= 0
+        Kt[act] = Kb[self.bt[act]]
+        E = np.zeros((mm + H + 1, n, 2))
+        E[: mm + 1] = E_hist
+        U = np.zeros((m + 1 + H, n, 2))
+        U[: m + 1] = u_hist
+        if sens:
+            S = np.zeros((mm + H + 1, n, 2, P))
+            dU = np.zeros((m + 1 + H, n, 2, P))
+        scalar = self.scalar
+        if scalar:
+            a_pow, conv = self.powA_s, self.conv_s
+            g0, g1 = float(self.G0[0]), float(self.G1[0])
+        else:
+            G0 = self.G0[:, None]
+            G1 = self.G1[:, None]
+        e_done = 0  # E known up to tick e_done
+        u_done = -1  # U known up to tick u_done
+        while e_done < H:
+            # inputs computable: u[n] needs E[n - mm]  ->  n <= e_done + mm
+            u_hi = min(H - 1, e_done + mm)
+            if u_hi > u_done:
+                a, b = u_done + 1, u_hi + 1
+                Ed = E[a - mm + self.e0 : b - mm + self.e0]  # (c, N, 2)
+                Kc = Kt[a:b]
+                U[a + self.u0 : b + self.u0] = np.matmul(Kc, Ed)
+                if sens:
+                    c = b - a
+                    Sd = S[a - mm + self.e0 : b - mm + self.e0]  # (c, N, 2, P)
+                    d = np.matmul(Kc, Sd.reshape(c, n, 2 * P)).reshape(c, n, 2, P)
+                    if P:
+                        # d u_i / d theta_p = E_j  for the parameter (block, i, j) in use at the tick
+                        X = Ed[:, self.p_col, :] * self.mask[a:b, :, None]  # (c, P, 2)
+                        d[:, self.p_row, :, self._pidx] += X.transpose(1, 0, 2)
+                    dU[a + self.u0 : b + self.u0] = d
+                u_done = u_hi
+            # errors computable: E[n+1] needs u[n - m] (and u[n-m-1])  ->  n <= u_done + m
+            e_hi = min(H, u_done + m + 1)
+            c = e_hi - e_done
+            lo = e_done - m + self.u0
+            if scalar:
+                W = g0 * U[lo : lo + c] + g1 * U[lo - 1 : lo - 1 + c]
+                base = E[e_done + self.e0]
+                E[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = a_pow[:c, None, None] * base[None] + (conv[:c, :c] @ W.reshape(c, -1)).reshape(c, n, 2)
+                if sens:
+                    dW = g0 * dU[lo : lo + c] + g1 * dU[lo - 1 : lo - 1 + c]
+                    Sb = S[e_done + self.e0]
+                    S[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = a_pow[:c, None, None, None] * Sb[None] + (conv[:c, :c] @ dW.reshape(c, -1)).reshape(c, n, 2, P)
+            else:
+                W = G0 * U[lo : lo + c] + G1 * U[lo - 1 : lo - 1 + c]
+                base = E[e_done + self.e0]
+                E[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = self.powA[:c, :, None] * base[None] + np.einsum("abn,bnk->ank", self.conv[:c, :c], W)
+                if sens:
+                    dW = G0[..., None] * dU[lo : lo + c] + G1[..., None] * dU[lo - 1 : lo - 1 + c]
+                    Sb = S[e_done + self.e0]
+                    S[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = self.powA[:c, :, None, None] * Sb[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], dW)
+            e_done = e_hi
+        Eout = E[self.e0 :]
+        Sout = S[self.e0 :] if sens else None
+        return Eout, Sout, U[self.u0 :]
+
+
+# ----------------------------------------------------------------------------- one problem
+
+
+class _Budget(Exception):
+    """Raised inside the objective when the per-tick wall-time budget is spent."""
+
+
+@dataclass
+class MPCProblem:
+    """One instance of Eqs. (21)-(25) at a tick, in scaled variables for SLSQP (Remark 1).
+
+    Attributes
+    ----------
+    pred : Predictor
+    E_hist, u_hist : ndarray
+        Initial condition (Eq. (22): ``E_t = bar E_t``) and in-flight inputs.
+    qd : ndarray, shape (H + 1, N, 2)
+        Desired positions at ticks ``0..H`` [m].
+    obstacles : ndarray, shape (n, 4)
+    rc1, rc2 : float
+        Radii including the margin [m].
+    gamma : float or None
+        Terminal radius (Eq. (28)); ``None`` = no terminal constraint.
+    term_ticks : ndarray of int
+        Ticks of the terminal window (Eq. (25)).
+    w_stage : float
+        ``delta * q`` weight of the stage cost.
+    w_term : ndarray, shape (H + 1,)
+        Terminal weights per tick.
+    w_gain : ndarray, shape (P,)
+        Gain penalty per parameter (``rho * delta * ticks of use``).
+    scale : float
+        ``theta = scale * x``.
+    """
+
+    pred: Predictor
+    E_hist: np.ndarray
+    u_hist: np.ndarray
+    qd: np.ndarray
+    obstacles: np.ndarray
+    rc1: float
+    rc2: float
+    gamma: float | None
+    term_ticks: np.ndarray
+    w_stage: float
+    w_term: np.ndarray
+    w_gain: np.ndarray
+    scale: float = 10.0
+
+    def __post_init__(self):
+        self._key = None
+        self.n_eval = 0
+        self.pairs = np.array([(i, j) for i in range(self.pred.n) for j in range(i + 1, self.pred.n)], int).reshape(-1, 2)
+        self.sel_pair = None  # (tick, pair) rows kept
+        self.sel_obs = None  # (tick, robot, obstacle) rows kept
+
+    # -- evaluation, cached by x ------------------------------------------------------
+    def evaluate(self, x, sens=True):
+        """Predicted trajectory at scaled gains ``x`` (cached) (Eq. (22))."""
+        key = x.tobytes()
+        if self._key == key and (self._S is not None or not sens):
+            return
+        self.n_eval += 1
+        E, S, U = self.pred.run(self.scale * x, self.E_hist, self.u_hist, sens=sens)
+        self._key, self._E, self._S, self._U = key, E, S, U
+
+    def cost(self, x):
+        """Cost of Eq. (21) (discretized) and its gradient in ``x`` (Eq. (21))."""
+        self.evaluate(x)
+        E, S = self._E, self._S
+        sq = np.einsum("tnk,tnk->t", E, E)
+        w = self.w_stage * np.r_[0.0, np.ones(len(E) - 1)] + self.w_term
+        theta = self.scale * x
+        J = float(w @ sq + self.w_gain @ (theta**2))
+        g = 2.0 * np.einsum("t,tnk,tnkp->p", w, E, S) + 2.0 * self.w_gain * theta
+        return J, g * self.scale
+
+    def select(self, x, prune):
+        """Choose the constraints that enter the problem: near activity at ``x`` (Eqs. (23)-(24))."""
+        self.evaluate(x)
+        pv, ov = self._pair_vals(full=True), self._obs_vals(full=True)
+        self.sel_pair = np.argwhere(pv < prune) if pv.size else np.zeros((0, 2), int)
+        self.sel_obs = np.argwhere(ov < prune) if ov.size else np.zeros((0, 3), int)
+
+    def extend_selection(self, x, prune):
+        """Add the constraints violated at ``x`` that were left out; True if any was added (Eqs. (23)-(24))."""
+        self.evaluate(x, sens=False)
+        added = False
+        pv = self._pair_vals(full=True)
+        if pv.size:
+            new = np.argwhere(pv < 0.0)
+            rows = {tuple(r) for r in self.sel_pair.tolist()}
+            extra = [r for r in new.tolist() if tuple(r) not in rows]
+            if extra:
+                self.sel_pair = np.vstack([self.sel_pair, np.argwhere(pv < prune)])
+                self.sel_pair = np.unique(self.sel_pair, axis=0)
+                added = True
+        ov = self._obs_vals(full=True)
+        if ov.size:
+            new = np.argwhere(ov < 0.0)
+            rows = {tuple(r) for r in self.sel_obs.tolist()}
+            extra = [r for r in new.tolist() if tuple(r) not in rows]
+            if extra:
+                self.sel_obs = np.unique(np.vstack([self.sel_obs, np.argwhere(ov < prune)]), axis=0)
+                added = True
+        return added
+
+    def _pair_vals(self, full=False, grad=False):
+        E, qd = self._E, self.qd
+        if not len(self.pairs):
+            return (np.zeros((0,)), np.zeros((0, self.pred.P))) if grad else np.zeros((0,))
+        q = qd + E
+        if full:
+            diff = q[1:, self.pairs[:, 0]] - q[1:, self.pairs[:, 1]]  # ticks 1..H
+            return np.linalg.norm(diff, axis=-1) - self.rc1
+        t = self.sel_pair[:, 0] + 1
+        p = self.sel_pair[:, 1]
+        i, j = self.pairs[p, 0], self.pairs[p, 1]
+        diff = q[t, i] - q[t, j]
+        nrm = np.linalg.norm(diff, axis=-1)
+        val = nrm - self.rc1
+        if not grad:
+            return val
+        unit = diff / np.maximum(nrm, 1e-12)[:, None]
+        dS = self._S[t, i] - self._S[t, j]  # (c, 2, P)
+        return val, np.einsum("ck,ckp->cp", unit, dS)
+
+    def _obs_vals(self, full=False, grad=False):
+        if not len(self.obstacles):
+            return (np.zeros((0,)), np.zeros((0, self.pred.P))) if grad else np.zeros((0,))
+        q = self.qd + self._E
+        if full:
+            return obstacle_distance(q[1:], self.obstacles) - self.rc2  # (H, N, n)
+        t = self.sel_obs[:, 0] + 1
+        i, k = self.sel_obs[:, 1], self.sel_obs[:, 2]
+        pts = q[t, i]
+        val = np.empty(len(t))
+        gr = np.empty((len(t), 2))
+        for kk in np.unique(k):
+            sel = k == kk
+            val[sel] = obstacle_distance(pts[sel], self.obstacles[kk : kk + 1])[:, 0]
+            gr[sel] = obstacle_distance_gradient(pts[sel], self.obstacles[kk : kk + 1])[:, 0]
+        val = val - self.rc2
+        if not grad:
+            return val
+        return val, np.einsum("ck,ckp->cp", gr, self._S[t, i])
+
+    def _term_vals(self, grad=False):
+        if self.gamma is None:
+            return (np.zeros((0,)), np.zeros((0, self.pred.P))) if grad else np.zeros((0,))
+        E = self._E[self.term_ticks]
+        sq = np.einsum("tnk,tnk->t", E, E)
+        val = self.gamma**2 - sq
+        if not grad:
+            return val
+        return val, -2.0 * np.einsum("tnk,tnkp->tp", E, self._S[self.term_ticks])
+
+    def constraints(self, x):
+        """Selected constraint values (``>= 0`` feasible) (Eqs. (23)-(25))."""
+        self.evaluate(x)
+        return np.concatenate([self._pair_vals(), self._obs_vals(), self._term_vals()])
+
+    def constraints_jac(self, x):
+        """Jacobian of :meth:`constraints` in ``x`` (Eqs. (23)-(25))."""
+        self.evaluate(x)
+        parts = [self._pair_vals(grad=True)[1], self._obs_vals(grad=True)[1], self._term_vals(grad=True)[1]]
+        return np.concatenate(parts, axis=0) * self.scale
+
+    def violation(self, x):
+        """Largest violation of the FULL constraint set at ``x`` [m or m^2] (0 = feasible) (Eqs. (23)-(25))."""
+        self.evaluate(x, sens=False)
+        v = 0.0
+        pv = self._pair_vals(full=True)
+        if pv.size:
+            v = max(v, float(-pv.min()))
+        ov = self._obs_vals(full=True)
+        if ov.size:
+            v = max(v, float(-ov.min()))
+        tv = self._term_vals()
+        if tv.size:
+            v = max(v, float(-tv.min()))
+        return max(v, 0.0)
+
+    def objective_value(self, x):
+        """Cost at ``x`` without the gradient (Eq. (21))."""
+        return self.cost(x)[0]
+
+
+# ----------------------------------------------------------------------------- the controller
+
+
+class MPCController:
+    """Central controller choosing ``alpha_i, k_ij`` by the MPC of Eqs. (21)-(25) every tick.
+
+    Parameters
+    ----------
+    settings : MPCSettings
+    q_weight : float
+        ``Q = q_weight I`` (Eq. (21)).
+    rc1, rc2 : float
+        Radii of Eqs. (5), (6) [m].
+    """
+
+    name = "mpc"
+
+    def __init__(self, settings, q_weight=1.0, rc1=0.9, rc2=0.75):
+        self.settings = settings
+        self.q_weight = float(q_weight)
+        self.rc1 = float(rc1)
+        self.rc2 = float(rc2)
+
+    @classmethod
+    def from_scenario(cls, scenario, setting=None, **overrides):
+        """Build from a scenario's ``[controller]`` and ``[mpc]`` tables (Eqs. (21)-(25), Section 4).
+
+        Parameters
+        ----------
+        scenario : reference.scenario.Scenario
+        setting : str, optional
+            ``"paper"`` or ``"corrected"`` (overrides the file).
+        **overrides
+            Further :class:`MPCSettings` fields.
+
+        Returns
+        -------
+        MPCController
+        """
+        table = dict(scenario.mpc)
+        table.update(overrides)
+        st = settings_for(setting, table, scenario.controller)
+        _check_conditions(scenario, st)
+        cp = scenario.controller
+        return cls(st, cp.q_weight, cp.rc1, cp.rc2)
+
+    # -- set-up ----------------------------------------------------------------------
+    def reset(self, context):
+        """Discretize Eq. (13) and clear the history (Remark 1)."""
+        self.ctx = context
+        self.n = context.n_robots
+        self.delta = context.delta
+        self.model = zoh_discretize(context.lam, context.delta, context.tau_act)
+        st = self.settings
+        self.H = max(1, int(round(st.horizon / self.delta)))
+        self.L = max(1, int(round(min(st.block, 1e6) / self.delta))) if st.block < 1e8 else None
+        self.sent = {}  # tick -> (N, 2) input sent (zero where the link was down)
+        self.samples = [dict() for _ in range(self.n)]  # per robot: sample tick -> q (2,)
+        self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
+        self.prev_tick = None
+        self.summary_counts = {}
+        self.last_info = {}
+        self.mu_used = None
+        if st.terminal_cost == "eq29":
+            tau_nom = context.tau_act + self._nominal_meas_delay()
+            mu_min = mu_lower_bound(context.lam, np.eye(self.n) * self.q_weight, self.delta, tau_nom)
+            self.mu_used = st.mu if st.mu is not None else 1.01 * mu_min
+        self.solve_times = []
+
+    def _nominal_meas_delay(self):
+        net = self.ctx.scenario.network.delay_ac
+        if net["kind"] == "constant":
+            return net["value"]
+        if net["kind"] == "uniform":
+            return 0.5 * (net["low"] + net["high"])
+        return float(np.mean(net["values"]))
+
+    def summary(self):
+        """Settings actually used, for ``metrics.json`` (Eqs. (21)-(29))."""
+        out = asdict(self.settings)
+        out["horizon_ticks"] = getattr(self, "H", None)
+        out["mu_used"] = self.mu_used
+        out["q_weight"] = self.q_weight
+        out["rc1"] = self.rc1
+        out["rc2"] = self.rc2
+        return out
+
+    # -- the tick ----------------------------------------------------------------------
+    def _reconstruct(self, obs, planner, mm):
+        """Errors at ticks ``k-mm..k`` from the newest samples and the in-flight inputs (Fig. 2, Eq. (10))."""
+        k, n, model = obs.tick, self.n, self.model
+        delta = self.delta
+        E_hist = np.zeros((mm + 1, n, 2))
+        newest = np.full(n, -1)
+        for i in range(n):
+            if np.isfinite(obs.t_sample[i]):
+                s = int(round(obs.t_sample[i] / delta))
+                self.samples[i][s] = obs.q_meas[i].copy()
+                newest[i] = s
+        first = k - mm
+        lo = int(min(first, newest.min()))
+        ticks = np.arange(lo, k + 1)
+        qd, _ = planner.desired_series(ticks * delta)
+        for i in range(n):
+            s = newest[i]
+            traj = np.zeros((len(ticks), 2))
+            # measured values for ticks <= s (hold the oldest known further back)
+            known = self.samples[i]
+            last = known[s] - qd[s - lo, i]
+            for idx in range(s - lo, -1, -1):  # backwards from s: older samples, held where missing
+                tk = ticks[idx]
+                if tk in known:
+                    last = known[tk] - qd[idx, i]
+                traj[idx] = last
+            # forward from s to k with the in-flight inputs: e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
+            e = traj[s - lo].copy()
+            for tk in range(s, k):
+                u0 = self.sent.get(tk - model.m)
+                u1 = self.sent.get(tk - model.m - 1)
+                e = model.Ad[i] * e + (model.G0[i] * u0[i] if u0 is not None else 0.0) + (model.G1[i] * u1[i] if u1 is not None else 0.0)
+                traj[tk + 1 - lo] = e
+            E_hist[:, i] = traj[first - lo :]
+        # drop samples that can no longer be needed
+        for i in range(n):
+            for tk in [t for t in self.samples[i] if t < k - 50]:
+                del self.samples[i][tk]
+        return E_hist
+
+    def _blocks(self, k):
+        """Absolute block of each future tick and the list of blocks (Remark 1; Eq. (A.5) shifting)."""
+        H = self.H
+        if self.L is None:
+            return np.zeros(H, int), [("all", 0)]
+        absb = (k + np.arange(H)) // self.L
+        uniq = np.unique(absb)
+        return absb - uniq[0], [("abs", int(b)) for b in uniq]
+
+    def _pairs_to_couple(self, qd):
+        n = self.n
+        out = []
+        lim = self.rc1 + self.settings.couple
+        for i in range(n):
+            for j in range(i + 1, n):
+                if np.linalg.norm(qd[:, i] - qd[:, j], axis=-1).min() < lim:
+                    out.append((i, j))
+        return out
+
+    def step(self, obs):
+        """Solve Eqs. (21)-(25) for this tick and return ``u_c = K_0 e(t - tau)`` (Eq. (8))."""
+        t0 = time.perf_counter()
+        st = self.settings
+        planner = self.ctx.planner
+        n, k, delta, H = self.n, obs.tick, self.delta, self.H
+        model = self.model
+        if not np.all(np.isfinite(obs.t_sample)):
+            self._record_sent(k, np.zeros((n, 2)), obs)
+            return ControlOutput(np.zeros((n, 2)), np.zeros((n, n)), "no-measurement", time.perf_counter() - t0, {})
+        ages = np.round((obs.t - obs.t_sample) / delta).astype(int)
+        mm = int(ages.max())
+        E_hist = self._reconstruct(obs, planner, mm)
+        u_hist = np.stack([self.sent.get(k - model.m - 1 + r, np.zeros((n, 2))) for r in range(model.m + 1)])
+        qd, _ = planner.desired_series(obs.t + delta * np.arange(H + 1))
+        # only obstacles already sensed are known to the controller (Section 2: no prior map)
+        known = planner.obstacles[planner.detected.any(axis=0)] if len(planner.obstacles) else planner.obstacles
+        # gamma of Eq. (28) over the window [t, t + Tp]
+        gamma = gamma_bound(qd, known if len(known) else None, self.rc1, self.rc2)
+        use_terminal = st.terminal == "hard" or gamma > 0
+        tau_ticks = max(1, int(round((self.ctx.tau_act + mm * delta) / delta)))
+        term_ticks = np.arange(max(0, H - tau_ticks), H + 1)
+        # decision variables
+        bt, blocks = self._blocks(k)
+        couple = self._pairs_to_couple(qd)
+        params = []
+        keys = []
+        for b, blk in enumerate(blocks):
+            for i in range(n):
+                params.append((b, i, i))
+                keys.append((blk, i, i))
+            for i, j in couple:
+                params.append((b, i, j))
+                keys.append((blk, i, j))
+                params.append((b, j, i))
+                keys.append((blk, j, i))
+        params = np.asarray(params, int)
+        pred = Predictor(model, mm, H, bt, params)
+        # weights
+        w_stage = delta * self.q_weight
+        w_term = np.zeros(H + 1)
+        if st.terminal_cost == "eq29":
+            w_term[term_ticks] += self.mu_used * delta * self.q_weight / max(self.q_weight, 1e-300)
+        else:
+            # exact cost-to-go of the K = 0 tail: sum_{l>=1} delta q Ad^{2l} ||E_H||^2
+            a2 = float(np.max(model.Ad) ** 2)
+            w_term[H] += delta * self.q_weight * a2 / (1.0 - a2)
+        uses = np.bincount(bt[bt >= 0], minlength=len(blocks)).astype(float)
+        w_gain = st.gain_penalty * delta * uses[params[:, 0]] if len(params) else np.zeros(0)
+        prob = MPCProblem(
+            pred,
+            E_hist,
+            u_hist,
+            qd,
+            known,
+            self.rc1 + st.margin,
+            self.rc2 + st.margin,
+            (max(gamma, 0.0) if use_terminal else None),
+            term_ticks,
+            w_stage,
+            w_term,
+            w_gain,
+            scale=10.0,
+        )
+        # warm start: previous plan shifted (absolute blocks), zero for new entries
+        x0 = np.array([self.prev_theta.get(key, 0.0) for key in keys]) / prob.scale
+        if self.L is None and self.prev_theta:
+            x0 = np.array([self.prev_theta.get((("all", 0), i, j), 0.0) for (_, i, j) in keys]) / prob.scale
+        zero = np.zeros_like(x0)
+        x, status, info = self._solve(prob, x0, zero, t0, gamma)
+        theta = prob.scale * x
+        Kb = pred.gains(theta)
+        K0 = Kb[bt[0]] if H else np.zeros((n, n))
+        # u_c = K e(t - tau) from the measured (delayed) errors, Eq. (8)
+        e_meas = E_hist[mm - ages, np.arange(n)]
+        u = K0 @ e_meas
+        self._record_sent(k, u, obs)
+        self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
+        el = time.perf_counter() - t0
+        info.update(gamma=float(gamma), n_params=int(len(params)), m_meas=mm)
+        return ControlOutput(u, K0, status, el, info)
+
+    def _record_sent(self, k, u, obs):
+        u = np.array(u, float)
+        u[~obs.link_up] = 0.0
+        self.sent[k] = u
+        for old in [t for t in self.sent if t < k - 50]:
+            del self.sent[old]
+
+    def _solve(self, prob, x0, zero, t0, gamma):
+        """SLSQP on the scaled problem, keeping the best feasible point seen, then the fallback (Remark 1)."""
+        st = self.settings
+        budget_end = t0 + st.time_budget
+        bounds = [(-st.gain_bound / prob.scale, st.gain_bound / prob.scale)] * len(x0)
+        prob.select(x0, st.prune)
+        best = {"x": None, "J": np.inf}
+        tol = st.feas_tol
+
+        def note(x):
+            """Full re-check of every constraint at x; remember the best feasible point (Eqs. (23)-(25))."""
+            v = prob.violation(x)
+            if v <= tol:
+                J = prob.objective_value(x)
+                if J < best["J"]:
+                    best["x"], best["J"] = x.copy(), J
+            return v
+
+        v0 = note(x0)
+        info = {"warm_violation": v0, "nit": 0}
+        feasible_label = "solved" if (prob.gamma is not None and gamma > 0) or st.terminal == "hard" else "solved:gamma<=0"
+        if len(x0) == 0:
+            return x0, feasible_label if v0 <= tol else "infeasible:fallback=zero", info
+        J0 = prob.objective_value(x0)
+        # cost scaled to O(1) at the warm start; the floor is the cost of a 1-mm error over the horizon
+        jscale = 1.0 / max(J0, prob.w_stage * prob.pred.n * prob.pred.H * 1e-6)
+        status = None
+
+        def fun(x):
+            if time.perf_counter() > budget_end:
+                raise _Budget
+            J, g = prob.cost(x)
+            note(x)
+            return J * jscale, g * jscale
+
+        res = None
+        start = x0
+        try:
+            for attempt in range(2):
+                n_cons = len(prob.sel_pair) + len(prob.sel_obs) + (0 if prob.gamma is None else len(prob.term_ticks))
+                res = minimize(
+                    fun,
+                    start,
+                    jac=True,
+                    method="SLSQP",
+                    bounds=bounds,
+                    constraints=[{"type": "ineq", "fun": prob.constraints, "jac": prob.constraints_jac}] if n_cons else [],
+                    options={"maxiter": st.maxiter, "ftol": st.ftol},
+                )
+                info["nit"] += int(res.nit)
+                info.update(slsqp_status=int(res.status), message=str(res.message))
+                v = note(res.x)
+                if v <= tol or not prob.extend_selection(res.x, st.prune):
+                    break  # feasible, or infeasible within the selected set itself
+                start = best["x"] if best["x"] is not None else res.x
+        except _Budget:
+            status = "cap"
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+            info["exception"] = f"{type(exc).__name__}: {exc}"
+            status = "solver-error"
+        info["n_eval"] = prob.n_eval
+        if best["x"] is not None:
+            if status == "cap":
+                return best["x"], "cap:best-feasible", info
+            if status == "solver-error":
+                return best["x"], "solver-error:fallback", info
+            return best["x"], feasible_label, info
+        # nothing feasible was seen: the documented fallback
+        if st.fallback == "zero":
+            info["violation"] = prob.violation(zero)
+            return zero, "solver-error:fallback" if status == "solver-error" else "infeasible:fallback=zero", info
+        cands = [("shifted", x0), ("zero", zero)]
+        if res is not None:
+            cands.append(("least-violation", res.x))
+        vbest, name, c = min(((prob.violation(c), name, c) for name, c in cands), key=lambda r: r[0])
+        info["violation"] = vbest
+        if status == "solver-error":
+            return c, "solver-error:fallback", info
+        return c, f"infeasible:fallback={name}", info
+
+
+def _check_conditions(scenario, st):
+    """Refuse parameters that break Eq. (15) or make Eq. (29) unsatisfiable (Eqs. (15), (29))."""
+    cp = scenario.controller
+    lam = np.full(scenario.n_robots, cp.lam)
+    dmax = max_sampling_interval(lam)
+    if not (cp.sampling < dmax):
+        raise ConditionError(
+            f"controller.sampling: Eq. (15) requires delta < {dmax:.6g} s for lambda = {cp.lam} 1/s, got {cp.sampling} s"
+        )
+    net = scenario.network
+    dac = net.delay_ac
+    worst_ac = {"constant": lambda d: d["value"], "uniform": lambda d: d["high"], "trace": lambda d: max(d["values"])}[dac["kind"]](dac)
+    tau = worst_ac + net.delay_ca_bound
+    tmax = max_delay(lam, cp.sampling)
+    if not (tau < tmax):
+        raise ConditionError(
+            f"network delays: Eq. (29) can be met only for tau < {tmax:.6g} s at delta = {cp.sampling} s, "
+            f"got tau = tau_ac,max + tau_ca_bar = {tau:.6g} s"
+        )
+    if st.horizon < cp.sampling:
+        raise ParameterError(f"mpc.horizon: expected >= sampling = {cp.sampling} s, got {st.horizon} s")
