@@ -65,6 +65,14 @@ __all__ = [
 
 CONTROLLERS = ("auxiliary", "fixed", "mpc", "baseline")
 
+# Time slack, as a fraction of delta (this module's choice): an uplink packet due within this
+# much after a tick counts as arrived at it, and a packet application within this much of a
+# plant-step boundary happens at that boundary.  t_s + tau_ac and t_sent + tau_ca_bar are
+# float sums that miss the tick grid n * delta by an ulp either way; without the slack a
+# constant delay that is a multiple of delta gives a measurement age that flips between
+# m and m + 1 ticks, and applications make zero-length plant steps.
+_TIME_SLACK = 1e-9
+
 
 # ----------------------------------------------------------------------------- controller interface
 
@@ -631,6 +639,7 @@ def simulate(scenario, controller, plant=None, *, seed=None, duration=None, prog
     aborted = None
     bar = _Progress(ticks, progress)
     n_sub = max(1, int(math.ceil(delta / h_max - 1e-9)))
+    slack = _TIME_SLACK * delta
     for k in range(ticks):
         t = k * delta
         try:
@@ -642,7 +651,7 @@ def simulate(scenario, controller, plant=None, *, seed=None, duration=None, prog
             # 2. uplink (Fig. 2)
             for i in range(n):
                 network.send_measurement(i, t, q[i])
-            t_s, q_m, fresh = network.deliver_to_controller(t)
+            t_s, q_m, fresh = network.deliver_to_controller(t + slack)
             link_up = np.array([network.link_up(i, t) for i in range(n)])
             obs = Observation(k, t, t_s, q_m, fresh, link_up)
             # 3. central controller (Eq. (8))
@@ -655,13 +664,15 @@ def simulate(scenario, controller, plant=None, *, seed=None, duration=None, prog
             t_end = t + delta
             grid = t + (t_end - t) * np.arange(n_sub + 1) / n_sub
             sched = network.input_schedule(t, t_end)
-            switches = [s for times, _ in sched for s in times if t < s < t_end]
-            bounds = np.unique(np.concatenate([grid, np.asarray(switches, float)])) if switches else grid
+            switches = np.asarray([s for times, _ in sched for s in times if t < s < t_end], float)
+            if switches.size:  # split at applications, except those within `slack` of a grid point
+                switches = switches[np.abs(switches[:, None] - grid[None, :]).min(axis=1) > slack]
+            bounds = np.unique(np.concatenate([grid, switches])) if switches.size else grid
             starts = bounds[:-1]
             qd_s, qdd_s = planner.desired_series(starts)
             uc_s = np.zeros((len(starts), n, 2))
             for i, (times, values) in enumerate(sched):
-                idx = np.searchsorted(np.asarray(times, float), starts, side="right") - 1
+                idx = np.searchsorted(np.asarray(times, float), starts + slack, side="right") - 1
                 vals = np.asarray(values, float).reshape(-1, 2)
                 ok = idx >= 0
                 uc_s[ok, i] = vals[idx[ok]]
