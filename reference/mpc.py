@@ -799,7 +799,14 @@ class MPCController:
         self._record_sent(k, u, obs)
         self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
         el = time.perf_counter() - t0
-        info.update(gamma=float(gamma), n_params=int(len(params)), m_meas=mm)
+        info.update(
+            gamma=float(gamma),
+            n_params=int(len(params)),
+            m_meas=mm,
+            cost=float(prob.objective_value(x)),
+            n_constraints=int(len(prob.sel_pair) + len(prob.sel_obs) + (0 if prob.gamma is None else len(prob.term_ticks))),
+        )
+        self.last_problem = (prob, x0, x)
         return ControlOutput(u, K0, status, el, info)
 
     def _record_sent(self, k, u, obs):

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from . import kinematics
 from .error_dynamics import gain_matrix, zoh_discretize
@@ -612,6 +613,12 @@ def simulate(scenario, controller, plant=None, *, seed=None, duration=None, prog
         Also when the run stops early (``aborted`` says why): what was
         computed is kept.
     """
+    # Problems this small are slower with several BLAS threads on shared cores (issue 4): use one.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _simulate(scenario, controller, plant, seed=seed, duration=duration, progress=progress)
+
+
+def _simulate(scenario, controller, plant, *, seed, duration, progress):
     wall0 = time.perf_counter()
     if isinstance(controller, str):
         controller = make_controller(controller, scenario)

@@ -1,0 +1,235 @@
+"""Tests of the MPC of Eqs. (21)-(25): predictor identity, analytic gradients, settings, statuses, Theorem 1."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import reference.mpc as mpc_mod
+from reference import ConditionError, ScenarioError
+from reference.error_dynamics import predict, zoh_discretize
+from reference.mpc import MPCController, MPCProblem, MPCSettings, Predictor, settings_for
+from reference.scenario import load_scenario, scenario_from_dict
+from reference.simulation import simulate
+
+PAPER = "validation/scenarios/paper.toml"
+
+
+def _predictor(n, H, L, tau_act, mm, coupled=True, lam=-10.0, delta=0.01):
+    model = zoh_discretize(lam, delta, tau_act, n)
+    bt = np.arange(H) // L
+    nb = bt.max() + 1
+    params = [(b, i, j) for b in range(nb) for i in range(n) for j in range(n) if coupled or i == j]
+    return Predictor(model, mm, H, bt, params), model, bt
+
+
+@pytest.mark.parametrize("tau_act, mm, lam", [(0.025, 3, -10.0), (0.0, 0, -10.0), (0.02, 2, -4.0), (0.037, 1, np.array([-10.0, -5.0, -12.0]))])
+def test_remark1_predictor_equals_reference_recursion(tau_act, mm, lam):
+    """The vectorized predictor is the recursion of error_dynamics.predict (an identity, to rounding)."""
+    rng = np.random.default_rng(1)
+    n, H = 3, 37
+    pr, model, bt = _predictor(n, H, 7, tau_act, mm, lam=lam)
+    theta = rng.normal(scale=5.0, size=pr.P)
+    E_hist = rng.normal(size=(mm + 1, n, 2))
+    u_hist = rng.normal(size=(model.m + 1, n, 2))
+    E, S, _ = pr.run(theta, E_hist, u_hist)
+    E_ref, _ = predict(model, E_hist, pr.gains(theta)[bt], u_hist, m_meas=mm)
+    np.testing.assert_allclose(E, E_ref, atol=1e-12)
+
+
+@given(st.integers(0, 10_000))
+@settings(max_examples=15)
+def test_remark1_sensitivities_match_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    n, H = 3, 30
+    pr, model, _ = _predictor(n, H, 9, 0.025, 3)
+    theta = rng.normal(scale=5.0, size=pr.P)
+    E_hist = rng.normal(size=(4, n, 2))
+    u_hist = rng.normal(size=(model.m + 1, n, 2))
+    E, S, _ = pr.run(theta, E_hist, u_hist)
+    p = int(rng.integers(pr.P))
+    h = 1e-6
+    tp, tm = theta.copy(), theta.copy()
+    tp[p] += h
+    tm[p] -= h
+    fd = (pr.run(tp, E_hist, u_hist, sens=False)[0] - pr.run(tm, E_hist, u_hist, sens=False)[0]) / (2 * h)
+    # central difference error O(h^2 * |d3E|): E is polynomial of low degree in one parameter
+    np.testing.assert_allclose(S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
+
+
+def _problem(seed, gamma=0.3):
+    """A realistic instance: three robots near each other and a rectangle, constraints near activity."""
+    rng = np.random.default_rng(seed)
+    n, H = 3, 40
+    pr, model, _ = _predictor(n, H, 10, 0.025, 3)
+    t = np.linspace(0, 1, H + 1)
+    qd = np.stack([np.c_[t, 0 * t], np.c_[t, 0.95 + 0 * t], np.c_[t, 2.0 + 0 * t]], axis=1)
+    E_hist = rng.normal(scale=0.1, size=(4, n, 2))
+    u_hist = rng.normal(scale=0.1, size=(model.m + 1, n, 2))
+    obst = np.array([[0.2, -1.2, 0.6, -0.8]])
+    w_term = np.zeros(H + 1)
+    w_term[-1] = 0.05
+    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4))
+    x = rng.normal(scale=0.5, size=pr.P)
+    prob.select(x, 10.0)  # keep every constraint
+    return prob, x
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_eq21_cost_gradient_matches_finite_differences(seed):
+    prob, x = _problem(seed)
+    J, g = prob.cost(x)
+    h = 1e-6
+    fd = np.array([(prob.cost(x + h * e)[0] - prob.cost(x - h * e)[0]) / (2 * h) for e in np.eye(len(x))])
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9 * (1 + abs(J)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_eqs23_25_constraint_jacobian_matches_finite_differences(seed):
+    prob, x = _problem(seed)
+    Jac = prob.constraints_jac(x)
+    h = 1e-6
+    fd = np.stack([(prob.constraints(x + h * e) - prob.constraints(x - h * e)) / (2 * h) for e in np.eye(len(x))], axis=1)
+    assert Jac.shape == fd.shape and Jac.shape[0] > 50
+    # the rectangle distance is not differentiable on the rectangle's diagonals/corners regions' boundaries;
+    # away from those, the Jacobian rows agree to FD accuracy
+    np.testing.assert_allclose(Jac, fd, rtol=1e-4, atol=1e-6)
+
+
+def test_violation_rechecks_the_full_set_not_only_the_selected_constraints():
+    prob, x = _problem(3)
+    prob.select(x, -1e9)  # select nothing
+    assert prob.constraints(x).size == (len(prob.term_ticks))
+    v = prob.violation(x)
+    prob.select(x, 10.0)
+    assert v == pytest.approx(max(0.0, -prob.constraints(x).min()), abs=1e-12)
+
+
+def test_settings_defaults_and_file_overrides():
+    sc = load_scenario(PAPER)
+    p = settings_for("paper", {}, sc.controller)
+    assert (p.horizon, p.terminal, p.terminal_cost, p.fallback, p.gain_penalty) == (0.1, "hard", "eq29", "zero", 0.0)
+    c = settings_for(None, {}, sc.controller)
+    assert c.setting == "corrected" and c.horizon > 1.0 and c.fallback == "shifted"
+    c2 = settings_for(None, {"setting": "corrected", "horizon": 0.8, "margin": 0.02}, sc.controller)
+    assert (c2.horizon, c2.margin) == (0.8, 0.02)
+    # the command line setting wins over the file's
+    assert settings_for("paper", {"setting": "corrected"}, sc.controller).setting == "paper"
+
+
+@pytest.mark.parametrize(
+    "table, words",
+    [
+        ({"horizon": -1.0}, ["mpc.horizon", "> 0", "-1.0"]),
+        ({"bogus": 1}, ["mpc.bogus", "unknown"]),
+        ({"setting": "fast"}, ["mpc.setting", "'paper' or 'corrected'", "fast"]),
+        ({"terminal": "soft"}, ["mpc.terminal", "soft"]),
+        ({"maxiter": 0}, ["mpc.maxiter", ">= 1"]),
+    ],
+)
+def test_bad_mpc_table_is_refused_with_the_key(table, words):
+    with pytest.raises(ScenarioError) as info:
+        settings_for(None, table)
+    for w in words:
+        assert w in str(info.value)
+
+
+def _tiny(**controller):
+    d = {
+        "duration": 0.3,
+        "controller": controller,
+        "robots": [
+            {"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}},
+            {"path": {"kind": "line", "start": [0.0, 1.5], "end": [3.0, 1.5], "duration": 6.0}},
+        ],
+    }
+    return scenario_from_dict(d)
+
+
+def test_eq15_violation_is_refused_naming_the_limit():
+    sc = _tiny(sampling=0.2)
+    with pytest.raises(ConditionError) as info:
+        MPCController.from_scenario(sc)
+    msg = str(info.value)
+    assert "Eq. (15)" in msg and "0.1496" in msg and "sampling" in msg
+
+
+def test_eq29_unsatisfiable_delay_is_refused_naming_the_limit():
+    d = {
+        "network": {"delay_ac": {"kind": "constant", "value": 0.15}, "delay_ca_bound": 0.05},
+        "robots": [{"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}}],
+    }
+    with pytest.raises(ConditionError) as info:
+        MPCController.from_scenario(scenario_from_dict(d))
+    assert "Eq. (29)" in str(info.value) and "0.1566" in str(info.value)
+
+
+def test_solver_exception_is_caught_counted_and_answered_with_the_fallback(monkeypatch):
+    def boom(*a, **k):
+        raise ValueError("synthetic failure")
+
+    monkeypatch.setattr(mpc_mod, "minimize", boom)
+    d = {
+        "duration": 0.3,
+        "robots": [
+            {"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}, "start": [-0.1, 0.3, 0.0]},
+            {"path": {"kind": "line", "start": [0.0, 1.5], "end": [3.0, 1.5], "duration": 6.0}},
+        ],
+    }
+    res = simulate(scenario_from_dict(d), "mpc")
+    assert res.aborted is None and len(res.t) == 30
+    counts = res.metrics()["status_counts"]
+    assert counts.get("solver-error:fallback", 0) > 0
+    assert any("synthetic failure" in i.get("exception", "") for i in res.info)
+
+
+def test_metrics_record_the_settings_actually_used():
+    sc = load_scenario(PAPER)
+    ctrl = MPCController.from_scenario(sc, setting="paper")
+    res = simulate(sc, ctrl, duration=0.2)
+    summ = res.metrics()["controller_summary"]
+    assert summ["setting"] == "paper" and summ["horizon"] == 0.1 and summ["mu_used"] > 0.012
+    assert sum(res.metrics()["status_counts"].values()) == 20
+
+
+def test_theorem1_optimal_cost_is_nonincreasing_on_the_nominal_loop():
+    """Theorem 1 (the proof's claim J*(t+delta) <= J*(t)) with gamma > 0 throughout and no obstacle.
+
+    Three robots start off their straight paths, 3 m apart, with constant delays on the tick grid
+    (tau_ac = 0.02 s, tau_ca_bar = 0.02 s) so the controller's model is the plant's up to the 1-kHz
+    zero-order hold of the local loop.  Tolerance: J* may rise by at most 1e-3 relative per tick
+    (the ZOH mismatch changes the decay rate by about 0.5 %, see paper_notes.md).
+    """
+    d = {
+        "duration": 1.5,
+        "network": {"delay_ac": {"kind": "constant", "value": 0.02}, "delay_ca_bound": 0.02, "delay_ca": {"kind": "constant", "value": 0.01}},
+        "robots": [
+            {"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}, "start": [-0.2 * (i + 1), 3.0 * i + 0.15, 0.0]}
+            for i in range(3)
+        ],
+    }
+    sc = scenario_from_dict(d)
+    res = simulate(sc, MPCController.from_scenario(sc))
+    assert res.aborted is None
+    costs = np.array([i["cost"] for i in res.info if "cost" in i])
+    gammas = np.array([i["gamma"] for i in res.info if "gamma" in i])
+    assert gammas.min() > 0
+    assert not any(s.startswith("infeasible") or s.startswith("solver-error") for s in res.status)
+    rises = np.diff(costs) / costs[:-1]
+    assert rises.max() <= 1e-3, f"J* rose by {rises.max():.3g} relative at tick {rises.argmax()}"
+    assert costs[-1] < 1e-2 * costs[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_corrected_mpc_keeps_both_radii_on_the_paper_scenario(seed):
+    sc = load_scenario(PAPER)
+    res = simulate(sc, MPCController.from_scenario(sc, setting="corrected"), seed=seed)
+    m = res.metrics()
+    assert res.aborted is None
+    assert m["min_pair_distance"] >= sc.controller.rc1 - 1e-3, m["min_pair_distance_per_pair"]
+    assert m["min_obstacle_distance"] >= sc.controller.rc2 - 1e-3
+    # tracking error goes to zero after the last obstacle
+    last = max(e["t"] for e in m["detections"])
+    err = np.linalg.norm(res.errors, axis=-1).max(axis=1)
+    assert err[-1] < 1e-3 and err[res.t > last + 5.0].max() < 1e-2
