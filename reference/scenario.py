@@ -55,7 +55,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .exceptions import ScenarioError
+from .exceptions import ReferenceError_, ScenarioError
+from .planner import ArcPath, LinePath
 
 __all__ = [
     "ControllerParams",
@@ -257,11 +258,14 @@ class _Table:
             raise ScenarioError(f"{where}: expected a table, got {type(data).__name__} {data!r}")
         self.data = dict(data)
         self.where = where
+        self.known = set()  # every key asked for: the "expected" of an unknown-key message
 
     def key(self, name):
+        self.known.add(name)
         return f"{self.where}.{name}" if self.where else name
 
     def number(self, name, default=None, *, lo=None, hi=None, lo_open=False, required=False, allow_none=False):
+        self.known.add(name)
         if name not in self.data:
             if required:
                 raise ScenarioError(f"{self.key(name)}: required key missing (expected a number)")
@@ -281,6 +285,7 @@ class _Table:
         return v
 
     def integer(self, name, default=None, *, lo=None):
+        self.known.add(name)
         if name not in self.data:
             return default
         v = self.data.pop(name)
@@ -291,6 +296,7 @@ class _Table:
         return v
 
     def string(self, name, default=None, *, choices=None, required=False):
+        self.known.add(name)
         if name not in self.data:
             if required:
                 raise ScenarioError(f"{self.key(name)}: required key missing (expected one of {choices})")
@@ -303,6 +309,7 @@ class _Table:
         return v
 
     def vector(self, name, length=None, default=None, *, required=False):
+        self.known.add(name)
         if name not in self.data:
             if required:
                 raise ScenarioError(f"{self.key(name)}: required key missing (expected a list of {length} numbers)")
@@ -322,12 +329,15 @@ class _Table:
         return _Table(v, self.key(name))
 
     def raw(self, name, default=None):
+        self.known.add(name)
         return self.data.pop(name, default)
 
     def done(self):
         if self.data:
             keys = ", ".join(sorted(self.data))
-            raise ScenarioError(f"{self.where or 'top level'}: unknown key(s) {keys}")
+            raise ScenarioError(
+                f"{self.where or 'top level'}: unknown key(s) {keys} (expected only {', '.join(sorted(self.known)) or 'no keys'})"
+            )
 
 
 def _delay_model(value, where):
@@ -369,7 +379,15 @@ def _path(value, where):
             "duration": t.number("duration", required=True, lo=0.0, lo_open=True),
         }
     t.done()
+    try:
+        (ArcPath if kind == "arc" else LinePath)(**params)
+    except ReferenceError_ as exc:
+        raise ScenarioError(f"{where}: invalid {kind} path ({exc})") from None
     return PathSpec(kind, params)
+
+
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _gains(t, n):
@@ -377,16 +395,16 @@ def _gains(t, n):
     k = t.raw("k", -1.0)
     if isinstance(a, (int, float)) and not isinstance(a, bool):
         alpha = np.full(n, float(a))
-    elif isinstance(a, list) and len(a) == n and all(isinstance(x, (int, float)) for x in a):
+    elif isinstance(a, list) and len(a) == n and all(_is_number(x) for x in a):
         alpha = np.asarray(a, float)
     else:
         raise ScenarioError(f"{t.key('alpha')}: expected a number or a list of {n} numbers, got {a!r}")
     if isinstance(k, (int, float)) and not isinstance(k, bool):
         kk = np.full((n, n), float(k))
-    elif isinstance(k, list) and len(k) == n and all(isinstance(r, list) and len(r) == n for r in k):
+    elif isinstance(k, list) and len(k) == n and all(isinstance(r, list) and len(r) == n and all(map(_is_number, r)) for r in k):
         kk = np.asarray(k, float)
     else:
-        raise ScenarioError(f"{t.key('k')}: expected a number or an {n} x {n} list of lists, got {k!r}")
+        raise ScenarioError(f"{t.key('k')}: expected a number or a {n} x {n} list of lists of numbers, got {k!r}")
     if not (np.all(np.isfinite(alpha)) and np.all(np.isfinite(kk))):
         raise ScenarioError(f"{t.where}: expected finite gains, got alpha={alpha.tolist()}, k={kk.tolist()}")
     np.fill_diagonal(kk, 0.0)
