@@ -519,7 +519,9 @@ class SimResult:
         """Summary numbers of the run (Eqs. (5)-(6) over every plant step), as a JSON-ready dict (Section 4)."""
         sc = self.scenario
         rc1, rc2 = sc.controller.rc1, sc.controller.rc2
-        dt = np.diff(self.t_fine, append=self.t_fine[-1] if len(self.t_fine) else 0.0)
+        # plant-step lengths; the last step ends with the last tick (an aborted run: where it stopped)
+        end = self.t[-1] + sc.controller.sampling if (self.aborted is None and len(self.t)) else (self.t_fine[-1] if len(self.t_fine) else 0.0)
+        dt = np.diff(self.t_fine, append=max(end, self.t_fine[-1]) if len(self.t_fine) else 0.0)
         out = {"controller": self.controller, "ticks": int(len(self.t)), "duration": float(self.t[-1] + sc.controller.sampling) if len(self.t) else 0.0}
         if self.q_fine.shape[1] > 1 and len(self.t_fine):
             pd = self.pair_distances()
@@ -713,12 +715,13 @@ def _simulate(scenario, controller, plant, *, seed, duration, progress):
             break
         except Exception as exc:  # keep what was computed; the caller reports it
             aborted = f"{type(exc).__name__} at t = {t:.3f} s: {exc}"
-            # drop a half-recorded tick so every per-tick array has the same length
-            m = min(len(v) for v in rec.values())
-            for v in rec.values():
-                del v[m:]
             break
         bar.update(k)
+    if aborted is not None:
+        # drop a half-recorded tick so every per-tick array has the same length
+        m = min(len(v) for v in rec.values())
+        for v in rec.values():
+            del v[m:]
     T = len(rec["t"])
 
     def arr(key, shape):
