@@ -88,3 +88,12 @@ def equal_axes(ax, grid=True):
     ax.set_ylabel("y [m]")
     if grid:
         ax.grid(alpha=0.3)
+
+
+def draw_discs(ax, q, radius, alpha=1.0, filled=True, zorder=4):
+    """Robots as dots with a disc of ``radius`` each (``Rc1 / 2``: two discs touch when the distance is ``Rc1``)."""
+    for i, p in enumerate(np.asarray(q).reshape(-1, 2)):
+        if filled:
+            ax.add_patch(Circle(p, radius, fill=True, fc=colour(i), alpha=0.18 * alpha, lw=0, zorder=zorder))
+        ax.add_patch(Circle(p, radius, fill=False, ec=colour(i), alpha=0.9 * alpha, lw=1.2, zorder=zorder))
+        ax.plot(*p, "o", color=colour(i), ms=4, alpha=alpha, zorder=zorder + 1)
