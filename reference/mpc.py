@@ -269,10 +269,8 @@ class Predictor:
         j = np.arange(1, C + 1)
         # E[c + j] = Ad^j E[c] + sum_{l < j} Ad^{j-1-l} W[c + l]
         self.powA = model.Ad[None, :] ** j[:, None]  # (C, N)
-        L = np.zeros((C, C, self.n))
-        for a in range(C):
-            for b in range(a + 1):
-                L[a, b] = model.Ad ** (a - b)
+        lag = np.subtract.outer(np.arange(C), np.arange(C))  # a - b
+        L = np.where((lag >= 0)[:, :, None], model.Ad[None, None, :] ** np.maximum(lag, 0)[:, :, None], 0.0)
         self.conv = L  # (C, C, N): row a = step j=a+1, col b = W index l=b
         self.G0 = model.G0
         self.G1 = model.G1
@@ -288,6 +286,15 @@ class Predictor:
         self.scalar = bool(np.all(model.lam == model.lam[0]))
         self.powA_s = float(model.Ad[0]) ** j
         self.conv_s = np.tril(float(model.Ad[0]) ** np.maximum(np.subtract.outer(np.arange(C), np.arange(C)), 0))
+        # Parameters ordered by block: the sensitivity to block b is zero until block b starts, so each
+        # chunk only carries the columns of the blocks begun so far (prefix[n] of them at tick n).
+        ordered = self.P == 0 or bool(np.all(np.diff(self.p_block) >= 0))
+        if ordered and self.H:
+            self.prefix = np.searchsorted(self.p_block, self.bt, side="right")
+            self.prefix[self.bt < 0] = 0
+            self.prefix = np.maximum.accumulate(self.prefix)
+        else:
+            self.prefix = np.full(self.H, self.P)
         # mask[n, p] = 1 if the input at tick n uses parameter p
         self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((self.H, 0))
 
@@ -319,70 +326,63 @@ class Predictor:
         U : ndarray, shape (H, N, 2)
             Inputs computed at ticks ``0..H-1``.
         """
-        n, H, P, C = self.n, self.H, self.P, self.C
+        n, H, C = self.n, self.H, self.C
         mm, m = self.mm, self.m
+        P = self.P if sens else 0
         Kb = self.gains(theta)
         Kt = np.zeros((H, n, n))
         act = self.bt >= 0
         Kt[act] = Kb[self.bt[act]]
-        E = np.zeros((mm + H + 1, n, 2))
-        E[: mm + 1] = E_hist
-        U = np.zeros((m + 1 + H, n, 2))
-        U[: m + 1] = u_hist
-        if sens:
-            S = np.zeros((mm + H + 1, n, 2, P))
-            dU = np.zeros((m + 1 + H, n, 2, P))
+        # Z[..., 0] = E and Z[..., 1:] = dE/dtheta; V[..., 0] = u and V[..., 1:] = du/dtheta
+        Z = np.zeros((mm + H + 1, n, 2, 1 + P))
+        Z[: mm + 1, :, :, 0] = E_hist
+        V = np.zeros((m + 1 + H, n, 2, 1 + P))
+        V[: m + 1, :, :, 0] = u_hist
         scalar = self.scalar
         if scalar:
             a_pow, conv = self.powA_s, self.conv_s
             g0, g1 = float(self.G0[0]), float(self.G1[0])
         else:
-            G0 = self.G0[:, None]
-            G1 = self.G1[:, None]
+            G0 = self.G0[:, None, None]
+            G1 = self.G1[:, None, None]
+        e0, u0 = self.e0, self.u0
+        width = 2 * (1 + P)
         e_done = 0  # E known up to tick e_done
-        u_done = -1  # U known up to tick u_done
+        u_done = -1  # u known up to tick u_done
         while e_done < H:
-            # inputs computable: u[n] needs E[n - mm]  ->  n <= e_done + mm
+            # inputs computable: u[n] = K_n E[n - mm] needs E up to n - mm  ->  n <= e_done + mm
             u_hi = min(H - 1, e_done + mm)
             if u_hi > u_done:
                 a, b = u_done + 1, u_hi + 1
-                Ed = E[a - mm + self.e0 : b - mm + self.e0]  # (c, N, 2)
-                Kc = Kt[a:b]
-                U[a + self.u0 : b + self.u0] = np.matmul(Kc, Ed)
-                if sens:
-                    c = b - a
-                    Sd = S[a - mm + self.e0 : b - mm + self.e0]  # (c, N, 2, P)
-                    d = np.matmul(Kc, Sd.reshape(c, n, 2 * P)).reshape(c, n, 2, P)
-                    if P:
-                        # d u_i / d theta_p = E_j  for the parameter (block, i, j) in use at the tick
-                        X = Ed[:, self.p_col, :] * self.mask[a:b, :, None]  # (c, P, 2)
-                        d[:, self.p_row, :, self._pidx] += X.transpose(1, 0, 2)
-                    dU[a + self.u0 : b + self.u0] = d
+                c = b - a
+                pa = int(self.prefix[b - 1]) if P else 0
+                Zd = Z[a - mm + e0 : b - mm + e0, :, :, : 1 + pa]  # (c, N, 2, 1+pa)
+                Vc = np.matmul(Kt[a:b], Zd.reshape(c, n, 2 * (1 + pa))).reshape(c, n, 2, 1 + pa)
+                if pa:
+                    # direct term: d u_i / d theta_p = E_j for the parameter (block, i, j) in use at the tick
+                    X = Zd[..., 0][:, self.p_col[:pa], :] * self.mask[a:b, :pa, None]  # (c, pa, 2)
+                    Vc[:, self.p_row[:pa], :, 1 + self._pidx[:pa]] += X.transpose(1, 0, 2)
+                V[a + u0 : b + u0, :, :, : 1 + pa] = Vc
                 u_done = u_hi
-            # errors computable: E[n+1] needs u[n - m] (and u[n-m-1])  ->  n <= u_done + m
+            # errors computable: E[n+1] = Ad E[n] + G0 u[n-m] + G1 u[n-m-1]  ->  n <= u_done + m
             e_hi = min(H, u_done + m + 1)
             c = e_hi - e_done
-            lo = e_done - m + self.u0
+            lo = e_done - m + u0
+            last_u = e_hi - 1 - m  # newest input this chunk uses
+            pe = int(self.prefix[min(max(last_u, 0), H - 1)]) if (P and last_u >= 0) else 0
+            pe = max(pe, int(self.prefix[min(max(e_done - m - 1, 0), H - 1)]) if (P and e_done - m - 1 >= 0) else 0)
+            w = 1 + pe
+            base = Z[e_done + e0, :, :, :w]
             if scalar:
-                W = g0 * U[lo : lo + c] + g1 * U[lo - 1 : lo - 1 + c]
-                base = E[e_done + self.e0]
-                E[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = a_pow[:c, None, None] * base[None] + (conv[:c, :c] @ W.reshape(c, -1)).reshape(c, n, 2)
-                if sens:
-                    dW = g0 * dU[lo : lo + c] + g1 * dU[lo - 1 : lo - 1 + c]
-                    Sb = S[e_done + self.e0]
-                    S[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = a_pow[:c, None, None, None] * Sb[None] + (conv[:c, :c] @ dW.reshape(c, -1)).reshape(c, n, 2, P)
+                W = g0 * V[lo : lo + c, :, :, :w] + g1 * V[lo - 1 : lo - 1 + c, :, :, :w]
+                Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = a_pow[:c, None, None, None] * base[None] + (conv[:c, :c] @ W.reshape(c, -1)).reshape(c, n, 2, w)
             else:
-                W = G0 * U[lo : lo + c] + G1 * U[lo - 1 : lo - 1 + c]
-                base = E[e_done + self.e0]
-                E[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = self.powA[:c, :, None] * base[None] + np.einsum("abn,bnk->ank", self.conv[:c, :c], W)
-                if sens:
-                    dW = G0[..., None] * dU[lo : lo + c] + G1[..., None] * dU[lo - 1 : lo - 1 + c]
-                    Sb = S[e_done + self.e0]
-                    S[e_done + 1 + self.e0 : e_hi + 1 + self.e0] = self.powA[:c, :, None, None] * Sb[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], dW)
+                W = G0 * V[lo : lo + c, :, :, :w] + G1 * V[lo - 1 : lo - 1 + c, :, :, :w]
+                Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = self.powA[:c, :, None, None] * base[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], W)
             e_done = e_hi
-        Eout = E[self.e0 :]
-        Sout = S[self.e0 :] if sens else None
-        return Eout, Sout, U[self.u0 :]
+        Eout = Z[e0:, :, :, 0]
+        Sout = Z[e0:, :, :, 1:] if sens else None
+        return Eout, Sout, V[u0:, :, :, 0]
 
 
 # ----------------------------------------------------------------------------- one problem
