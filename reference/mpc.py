@@ -120,9 +120,12 @@ class MPCSettings:
     fallback : str
         ``"zero"`` (the proof's candidate K = 0) or ``"shifted"`` (previous plan).
     maxiter : int
-        SLSQP iteration cap per tick.
+        SLSQP iteration cap per solve: the per-tick budget (deterministic, unlike a wall-time cap).
+    restarts : int
+        Extra SLSQP solves from the last iterate when the first ends infeasible.
     time_budget : float
-        Wall-time cap per tick [s]; the best feasible point seen is used.
+        Wall-time guard per tick [s] against a stalled solve (not meant to bind); the best feasible
+        point seen is used and the tick is counted as ``cap:best-feasible``.
     ftol : float
         SLSQP tolerance on the (scaled) cost.
     prune : float
@@ -145,7 +148,8 @@ class MPCSettings:
     margin: float = 0.01
     fallback: str = "shifted"
     maxiter: int = 20
-    time_budget: float = 0.035
+    restarts: int = 1
+    time_budget: float = 0.5
     ftol: float = 1e-4
     prune: float = 0.2
     couple: float = 0.3
@@ -164,7 +168,8 @@ _PAPER = dict(
     margin=0.0,
     fallback="zero",
     maxiter=40,
-    time_budget=0.04,
+    restarts=1,
+    time_budget=0.5,
     ftol=1e-9,
     prune=1e9,
     couple=1e9,
@@ -209,9 +214,10 @@ def settings_for(setting=None, table=None, controller=None):
             choices = {"terminal": ("hard", "if-gamma-positive"), "terminal_cost": ("eq29", "cost-to-go"), "fallback": ("zero", "shifted")}[key]
             if val not in choices:
                 raise ScenarioError(f"mpc.{key}: expected one of {choices}, got {val!r}")
-        elif key == "maxiter":
-            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
-                raise ScenarioError(f"mpc.maxiter: expected an integer >= 1, got {val!r}")
+        elif key in ("maxiter", "restarts"):
+            lo = 1 if key == "maxiter" else 0
+            if isinstance(val, bool) or not isinstance(val, int) or val < lo:
+                raise ScenarioError(f"mpc.{key}: expected an integer >= {lo}, got {val!r}")
         elif key == "mu" and val is None:
             pass
         else:
@@ -854,7 +860,7 @@ class MPCController:
         res = None
         start = x0
         try:
-            for attempt in range(2):
+            for attempt in range(st.restarts + 2):
                 n_cons = len(prob.sel_pair) + len(prob.sel_obs) + (0 if prob.gamma is None else len(prob.term_ticks))
                 res = minimize(
                     fun,
@@ -868,9 +874,13 @@ class MPCController:
                 info["nit"] += int(res.nit)
                 info.update(slsqp_status=int(res.status), message=str(res.message))
                 v = note(res.x)
-                if v <= tol or not prob.extend_selection(res.x, st.prune):
-                    break  # feasible, or infeasible within the selected set itself
-                start = best["x"] if best["x"] is not None else res.x
+                if v <= tol:
+                    break
+                # infeasible: add any left-out constraint that is violated, else restart SLSQP from its last
+                # iterate (a fresh quasi-Newton model), at most `restarts` times
+                if not prob.extend_selection(res.x, st.prune) and attempt >= st.restarts:
+                    break
+                start = res.x
         except _Budget:
             status = "cap"
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
