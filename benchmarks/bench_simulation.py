@@ -99,6 +99,7 @@ def main(repeats=5, cpu=None, profile=False, json_path=None):
                 "ticks": ticks,
                 "plant_steps": steps,
                 "us_per_plant_step": 1e6 * med / steps,
+                "cpu_us_per_plant_step": 1e6 * statistics.median(cpus) / steps,
                 "us_per_tick": 1e6 * med / ticks,
             }
         prof = profile_run(sc) if profile else None
@@ -106,10 +107,10 @@ def main(repeats=5, cpu=None, profile=False, json_path=None):
     out["floor_met"] = fixed["median_s"] < FLOOR_S
     print(f"paper scenario, {sc.duration:g} s simulated, {repeats} runs each, BLAS 1 thread"
           + (f", pinned to CPU {cpu}" if cpu is not None else ""))
-    print(f"{'controller':<10} {'median':>8} {'min':>8} {'max':>8} {'cpu med':>8}  {'per plant step':>15}  {'ticks':>6} {'steps':>6}")
+    print(f"{'controller':<10} {'median':>8} {'min':>8} {'max':>8} {'cpu med':>8}  {'per plant step (wall/cpu)':>26}  {'ticks':>6} {'steps':>6}")
     for name, r in out["controllers"].items():
         print(f"{name:<10} {r['median_s']:7.2f}s {r['min_s']:7.2f}s {r['max_s']:7.2f}s {r['cpu_median_s']:7.2f}s"
-              f"  {r['us_per_plant_step']:12.1f} us  {r['ticks']:6d} {r['plant_steps']:6d}")
+              f"  {r['us_per_plant_step']:10.1f} / {r['cpu_us_per_plant_step']:6.1f} us  {r['ticks']:6d} {r['plant_steps']:6d}")
     if any(r["cpu_median_s"] < 0.8 * r["median_s"] for r in out["controllers"].values()):
         print("note: CPU time well below wall time -- the core was shared; the wall times are not clean")
     print(f"floor: fixed median {fixed['median_s']:.2f} s {'<' if out['floor_met'] else '>='} {FLOOR_S:g} s"
