@@ -26,9 +26,11 @@ approach, end) -- and measures both phenomena:
   below 1: slower than the desired motion);
 * **lateral deviation**: ``(q_i - q_id) . L_i`` with ``L_i`` the left unit normal
   of the original path (for the paper's clockwise arcs, left is outward);
+* each measure skips, for a robot, the ``3 / |lambda|`` seconds after each of its
+  detections: there the desired point has just jumped (Section 2) and the
+  error is the jump decaying under Eq. (11), not a choice of the controller;
 * **side** on which each robot passes an obstacle: the sign of
-  ``cross(T_i, z - q_i)`` at its closest approach to the obstacle centre ``z``
-  (centre on the left: the robot passes right).
+  ``(q_i - z) . L_i`` when its original path is abeam the obstacle centre ``z``.
 
 Robots are drawn with discs of radius ``Rc1 / 2``: two discs touch exactly
 when the robots are ``Rc1`` apart (Eq. (5)).  Writes ``DIR/fig4.png`` and
@@ -51,6 +53,7 @@ from .io import write_json
 from .plotting import colour, plt
 
 CONTROLLER = ("mpc", "corrected")
+COMPARE = ("baseline", None)  # the same measures on the baseline, for contrast (it just tracks)
 TRAIL = 1.5  # [s] length of the trails drawn behind the robots
 PAD = 0.35  # [s] the first and last snapshot of a conflict are this long before its start / after its end
 MARGIN = 0.5  # [s] the phenomena are measured over the conflict window widened by this on both sides
@@ -113,7 +116,11 @@ def track_measures(res, paths):
 
 
 def passing_side(res, paths, robot, rect):
-    """Side (``"left"``/``"right"`` of the direction of motion) on which ``robot`` passes ``rect``, and its distance.
+    """Side (``"left"``/``"right"`` of the direction of motion) on which ``robot`` passes ``rect``, and by how much.
+
+    The side is read when the robot's original path is abeam the rectangle
+    centre ``z`` (``t*`` = the path's closest approach to ``z``, the planner's own
+    side rule): the sign of ``(q_i(t*) - z) . L_i(t*)``.
 
     Parameters
     ----------
@@ -126,15 +133,17 @@ def passing_side(res, paths, robot, rect):
     Returns
     -------
     dict
-        ``side``, ``t`` of the closest approach to the centre [s], ``min_distance`` to the rectangle [m].
+        ``side``, ``t`` (= ``t*``) [s], ``offset`` ``(q_i - z) . L_i`` at ``t*`` [m] (positive: left of the
+        centre), ``min_distance`` to the rectangle over the run [m].
     """
     z = np.array([(rect[0] + rect[2]) / 2, (rect[1] + rect[3]) / 2])
-    q = res.q[:, robot]
-    k = int(np.argmin(np.linalg.norm(q - z, axis=-1)))
-    tan = np.asarray(paths[robot].tangent(res.t[k]))
-    w = tan[0] * (z[1] - q[k, 1]) - tan[1] * (z[0] - q[k, 0])
+    path = paths[robot]
+    t_star = min(path.closest_time(z), float(res.t[-1]))
+    k = int(np.argmin(np.abs(res.t - t_star)))
+    offset = float(np.dot(res.q[k, robot] - z, np.asarray(path.normal(res.t[k]))))
     dist = rect_distance(res.q_fine[:, robot], rect)
-    return {"side": "right" if w > 0 else "left", "t": float(res.t[k]), "min_distance": float(dist.min())}
+    return {"side": "left" if offset > 0 else "right", "t": float(res.t[k]), "offset": offset,
+            "min_distance": float(dist.min())}
 
 
 def measure(res):
@@ -161,17 +170,23 @@ def measure(res):
             "detected_by": {str(r): t for r, t in w["detected_by"].items()},
             "robots": {},
         }
+        settle = 3.0 / abs(sc.controller.lam)  # [s] three time constants of the auxiliary loop, Eq. (11)
         for r in range(res.q.shape[1]):
-            a = int(np.argmax(np.abs(lateral[sel, r])))
+            use = sel.copy()
+            for t_d, robot, _ in res.events:
+                if robot == r:
+                    use &= ~((res.t >= t_d) & (res.t < t_d + settle))
+            a = int(np.argmax(np.abs(lateral[use, r])))
             entry["robots"][str(r)] = {
-                "max_lag": float(lag[sel, r].max()),
-                "min_schedule_rate": float(rate[sel, r].min()),
-                "max_abs_lateral": float(np.abs(lateral[sel, r]).max()),
-                "lateral_at_max": float(lateral[sel, r][a]),
+                "max_lag": float(lag[use, r].max()),
+                "min_schedule_rate": float(rate[use, r].min()),
+                "max_abs_lateral": float(np.abs(lateral[use, r]).max()),
+                "lateral_at_max": float(lateral[use, r][a]),
             }
         if w["obstacle"] is not None:
             rect = sc.obstacles[w["obstacle"]]
             entry["sides"] = {str(r): passing_side(res, paths, r, rect) for r in w["detected_by"]}
+            entry["opposite_sides"] = len({v["side"] for v in entry["sides"].values()}) > 1
         out.append(entry)
     return out, (lag, rate, lateral)
 
@@ -190,17 +205,19 @@ def findings(entries):
             nb = j if r == i else i
             lines.append(
                 f"{head}: robot {r} near obstacle {e['obstacle']} lags its desired point by up to {rb[str(r)]['max_lag']:.3f} m "
-                f"(schedule rate down to {rb[str(r)]['min_schedule_rate']:.2f}); neighbour {nb}: lag {rb[str(nb)]['max_lag']:.3f} m, "
-                f"lateral {rb[str(nb)]['lateral_at_max']:+.3f} m"
+                f"(schedule rate down to {rb[str(r)]['min_schedule_rate']:.2f}), lateral {rb[str(r)]['lateral_at_max']:+.3f} m; "
+                f"neighbour {nb}: lag {rb[str(nb)]['max_lag']:.3f} m, lateral {rb[str(nb)]['lateral_at_max']:+.3f} m "
+                "(lateral: left of the motion = outward)"
             )
         elif len(by) >= 2:
-            sides = ", ".join(f"robot {r} {e['sides'][str(r)]['side']}" for r in by)
+            sides = ", ".join(f"robot {r} {e['sides'][str(r)]['side']} ({e['sides'][str(r)]['offset']:+.2f} m)" for r in by)
             third = [r for r in map(int, rb) if r not in by]
             extra = "; ".join(
                 f"third robot {r} deviates {rb[str(r)]['lateral_at_max']:+.3f} m laterally (left = outward), lag {rb[str(r)]['max_lag']:.3f} m"
                 for r in third
             )
-            lines.append(f"{head}: obstacle {e['obstacle']} passed on sides {sides}; {extra}")
+            how = "opposite sides" if e.get("opposite_sides") else "the same side"
+            lines.append(f"{head}: obstacle {e['obstacle']} passed on {how} ({sides}); {extra}")
         else:
             lines.append(head)
     return lines
@@ -276,10 +293,11 @@ def _wrap(text, width):
     return "\n".join(textwrap.wrap(text, width))
 
 
-def main(out_dir="figures", quick=False, controller=CONTROLLER):
+def main(out_dir="figures", quick=False, controller=CONTROLLER, compare=COMPARE):
     """Simulate (or reuse) the run, draw ``DIR/fig4.png``, write ``DIR/fig4.json``; return the metrics (Fig. 4).
 
-    ``controller`` is ``(name, setting)``, by default the corrected MPC.
+    ``controller`` is ``(name, setting)``, by default the corrected MPC; the same numbers are measured on the
+    ``compare`` run (default the baseline; ``None``: none) and reported under ``"compare"``.
     """
     sc = paper_scenario()
     out = Path(out_dir)
@@ -308,6 +326,11 @@ def main(out_dir="figures", quick=False, controller=CONTROLLER):
              f"discs of radius Rc1/2 = {sc.controller.rc1 / 2:g} m touch when two robots are Rc1 apart; "
              f"x: desired points\nrun: min pair {m['min_pair_distance']:.3f} m, min obstacle {m['min_obstacle_distance']:.3f} m "
              f"(Rc2 = {sc.controller.rc2} m)" + (f"; ABORTED {m['aborted']}" if m["aborted"] else ""))
+    if compare is not None:
+        ref = run(compare[0], compare[1], quick_duration(quick))
+        ref_entries, _ = measure(ref)
+        metrics["compare"] = {"controller": label(*compare), "min_pair_distance": ref.metrics()["min_pair_distance"],
+                              "conflicts": ref_entries, "findings": findings(ref_entries)}
     draw(res, entries, out / "fig4.png", title)
     write_json(out / "fig4.json", metrics)
     return metrics
@@ -317,6 +340,9 @@ def report(m):
     """The compact text block printed by the command line."""
     lines = ["Fig. 4 snapshots", "  " + metrics_line(m["controller"], m)]
     lines += ["  " + f for f in m["findings"]]
+    if "compare" in m:
+        lines.append(f"  for comparison, {m['compare']['controller']}:")
+        lines += ["    " + f for f in m["compare"]["findings"]]
     return "\n".join(lines)
 
 

@@ -8,7 +8,7 @@ conventional LMI-tuned fixed gains (Section 4, ref. 33: our
 ``Rc1 = 0.9`` m where the planner's corrections bring the desired paths closer
 than that.  This figure draws it beside the same distances under the MPC of
 Eqs. (21)-(25) in its ``corrected`` setting and, in a third panel, in its
-``paper`` setting (``reference.mpc``).  Solid: actual distances
+``paper`` setting (``reference.mpc``; full runs only).  Solid: actual distances
 ``||q_i - q_j||`` of Eq. (5) at every plant step; dotted: the distances of the
 desired points in force ``||q_id - q_jd||`` (the ``q_ijd`` of Eq. (16)).
 Writes ``DIR/fig6.png`` and ``DIR/fig6.json``.
@@ -24,8 +24,11 @@ from .figures import cli_parser, label, metrics_line, paper_scenario, quick_dura
 from .io import write_json
 from .plotting import plt
 
-# The panels, left to right: (controller, MPC setting).
+# The panels, left to right: (controller, MPC setting).  The ``paper`` MPC costs about four times the
+# CPU of the corrected one per simulated second (most of its ticks end infeasible at the time budget),
+# so --quick leaves it out.
 PANELS = (("baseline", None), ("mpc", "corrected"), ("mpc", "paper"))
+QUICK_PANELS = PANELS[:2]
 PAIR_COLOURS = ("tab:purple", "tab:brown", "tab:red", "tab:olive", "tab:cyan", "tab:pink")
 
 
@@ -75,18 +78,21 @@ def draw(runs, path, rc1):
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("distance between robots [m]")
     axes[0][0].set_ylim(0.0, None)
-    axes[0][0].legend(fontsize=7, loc="upper right")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels))
     fig.suptitle("Fig. 6: relative distances of the robots (solid: actual, dotted: desired points in force)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=130)
     plt.close(fig)
 
 
-def main(out_dir="figures", quick=False, panels=PANELS):
+def main(out_dir="figures", quick=False, panels=None):
     """Simulate (or reuse) the runs, draw ``DIR/fig6.png``, write ``DIR/fig6.json``; return the metrics (Fig. 6).
 
-    ``panels`` is a sequence of ``(controller, setting)``; the default is :data:`PANELS`.
+    ``panels`` is a sequence of ``(controller, setting)``; default :data:`PANELS` (:data:`QUICK_PANELS` if quick).
     """
+    if panels is None:
+        panels = QUICK_PANELS if quick else PANELS
     sc = paper_scenario()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

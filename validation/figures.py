@@ -196,6 +196,8 @@ def main(out_dir="figures", quick=False):
     for name, module in (("conditions", conditions), ("fig3", fig3), ("fig4", fig4), ("fig6", fig6), ("animate", animate)):
         t0 = time.perf_counter()
         result[name] = module.main(out_dir=out, quick=quick)
+        if hasattr(module, "report"):
+            print(module.report(result[name]))
         print(f"[{name}: {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
     rows = summary(quick)
     write_json(out / "summary.json", {"quick": quick, "rows": rows})
