@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from reference.kinematics import offset_point
 from reference.planner import rect_distance
-from reference.simulation import build_planner, initial_poses
+from reference.simulation import build_paths, build_planner, initial_poses
 
 from . import plotting
 from .figures import cli_parser, paper_scenario, quick_duration
@@ -132,8 +133,6 @@ def compute(scenario, duration=None):
         for j in range(i + 1, n):
             pair_min[f"{i}-{j}"] = float(np.linalg.norm(pr.qd[:, i] - pr.qd[:, j], axis=-1).min())
             pair_min_final[f"{i}-{j}"] = float(np.linalg.norm(pr.qd_final[:, i] - pr.qd_final[:, j], axis=-1).min())
-    from reference.simulation import build_paths
-
     orig = np.stack([np.asarray(p.position(pr.t)) for p in build_paths(scenario)], axis=1)
     obst = scenario.obstacles
 
@@ -174,10 +173,7 @@ def draw(scenario, pr, metrics, path):
     for k, r in enumerate(scenario.obstacles):
         ax.annotate(f"obstacle {k}", ((r[0] + r[2]) / 2, r[3]), xytext=(0, 4), textcoords="offset points",
                     ha="center", va="bottom", fontsize=8)
-    q0 = initial_poses(scenario)
-    from reference.kinematics import offset_point
-
-    q0 = offset_point(q0, scenario.robot.d)
+    q0 = offset_point(initial_poses(scenario), scenario.robot.d)
     for i in range(n):
         ax.plot(*q0[i], "o", ms=11, mfc="white", mec=colour(i), mew=2, zorder=6, label="start" if i == 0 else None)
         ax.annotate(f"robot {i}", q0[i], xytext=(0, -16), textcoords="offset points", ha="center", fontsize=8, color=colour(i))

@@ -23,7 +23,8 @@ approach, end) -- and measures both phenomena:
   (:meth:`ArcPath.closest_time`) -- the arc length by which the robot is
   behind its desired point (positive: behind);
 * **schedule rate**: the time derivative of ``t*(q_i)`` (1: on schedule,
-  below 1: slower than the desired motion);
+  below 1: slower than the desired motion; instantaneous, so brief dips show
+  even when the lag stays small -- JSON only);
 * **lateral deviation**: ``(q_i - q_id) . L_i`` with ``L_i`` the left unit normal
   of the original path (for the paper's clockwise arcs, left is outward);
 * each measure skips, for a robot, the ``3 / |lambda|`` seconds after each of its
@@ -39,6 +40,7 @@ when the robots are ``Rc1`` apart (Eq. (5)).  Writes ``DIR/fig4.png`` and
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -204,8 +206,8 @@ def findings(entries):
             r = by[0]
             nb = j if r == i else i
             lines.append(
-                f"{head}: robot {r} near obstacle {e['obstacle']} lags its desired point by up to {rb[str(r)]['max_lag']:.3f} m "
-                f"(schedule rate down to {rb[str(r)]['min_schedule_rate']:.2f}), lateral {rb[str(r)]['lateral_at_max']:+.3f} m; "
+                f"{head}: robot {r} near obstacle {e['obstacle']} lags its desired point by up to {rb[str(r)]['max_lag']:.3f} m, "
+                f"lateral {rb[str(r)]['lateral_at_max']:+.3f} m; "
                 f"neighbour {nb}: lag {rb[str(nb)]['max_lag']:.3f} m, lateral {rb[str(nb)]['lateral_at_max']:+.3f} m "
                 "(lateral: left of the motion = outward)"
             )
@@ -217,7 +219,8 @@ def findings(entries):
                 for r in third
             )
             how = "opposite sides" if e.get("opposite_sides") else "the same side"
-            lines.append(f"{head}: obstacle {e['obstacle']} passed on {how} ({sides}); {extra}")
+            own = ", ".join(f"robot {r} {rb[str(r)]['lateral_at_max']:+.3f} m" for r in by)
+            lines.append(f"{head}: obstacle {e['obstacle']} passed on {how} ({sides}; lateral deviations {own}); {extra}")
         else:
             lines.append(head)
     return lines
@@ -288,8 +291,6 @@ def draw(res, entries, path, title):
 
 
 def _wrap(text, width):
-    import textwrap
-
     return "\n".join(textwrap.wrap(text, width))
 
 

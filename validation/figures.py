@@ -215,7 +215,11 @@ def cli_parser(prog, doc):
 
 
 if __name__ == "__main__":
-    args = cli_parser("python -m validation.figures", __doc__).parse_args()
-    res = main(args.out, args.quick)
+    # Run through the imported module, not this ``__main__`` copy: the figure scripts import
+    # ``validation.figures`` and must share its run cache.
+    from validation import figures as _figures
+
+    args = _figures.cli_parser("python -m validation.figures", __doc__).parse_args()
+    res = _figures.main(args.out, args.quick)
     for row in res["summary"]:
-        print(metrics_line(row["name"], row))
+        print(_figures.metrics_line(row["name"], row))
