@@ -66,7 +66,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .conditions import mu_lower_bound, max_sampling_interval, max_delay
-from .constraints import gamma_bound, obstacle_distance, obstacle_distance_gradient
+from .constraints import _signed_distance, gamma_bound
 from .error_dynamics import gains_from_matrix, zoh_discretize
 from .exceptions import ConditionError, ParameterError, ScenarioError
 from .simulation import ControlOutput
@@ -123,6 +123,9 @@ class MPCSettings:
         SLSQP iteration cap per solve: the per-tick budget (deterministic, unlike a wall-time cap).
     restarts : int
         Extra SLSQP solves from the last iterate when the first ends infeasible.
+    max_evals : int
+        Cap on cost evaluations per tick over all solves (line searches included): with ``maxiter`` the
+        deterministic per-tick budget; reaching it counts the tick as ``cap:best-feasible``.
     time_budget : float
         Wall-time guard per tick [s] against a stalled solve (not meant to bind); the best feasible
         point seen is used and the tick is counted as ``cap:best-feasible``.
@@ -149,6 +152,7 @@ class MPCSettings:
     fallback: str = "shifted"
     maxiter: int = 20
     restarts: int = 1
+    max_evals: int = 50
     time_budget: float = 0.5
     ftol: float = 1e-4
     prune: float = 0.2
@@ -169,6 +173,7 @@ _PAPER = dict(
     fallback="zero",
     maxiter=40,
     restarts=1,
+    max_evals=100,
     time_budget=0.5,
     ftol=1e-9,
     prune=1e9,
@@ -214,7 +219,7 @@ def settings_for(setting=None, table=None, controller=None):
             choices = {"terminal": ("hard", "if-gamma-positive"), "terminal_cost": ("eq29", "cost-to-go"), "fallback": ("zero", "shifted")}[key]
             if val not in choices:
                 raise ScenarioError(f"mpc.{key}: expected one of {choices}, got {val!r}")
-        elif key in ("maxiter", "restarts"):
+        elif key in ("maxiter", "restarts", "max_evals"):
             lo = 1 if key == "maxiter" else 0
             if isinstance(val, bool) or not isinstance(val, int) or val < lo:
                 raise ScenarioError(f"mpc.{key}: expected an integer >= {lo}, got {val!r}")
@@ -522,21 +527,19 @@ class MPCProblem:
         if not len(self.obstacles):
             return (np.zeros((0,)), np.zeros((0, self.pred.P))) if grad else np.zeros((0,))
         q = self.qd + self._E
+        rects = np.asarray(self.obstacles, float)
         if full:
-            return obstacle_distance(q[1:], self.obstacles) - self.rc2  # (H, N, n)
+            # signed distance to each rectangle (constraints.obstacle_distance without re-validating each call)
+            return _signed_distance(q[1:], rects, "rectangles", False) - self.rc2  # (H, N, n)
         t = self.sel_obs[:, 0] + 1
         i, k = self.sel_obs[:, 1], self.sel_obs[:, 2]
-        pts = q[t, i]
-        val = np.empty(len(t))
-        gr = np.empty((len(t), 2))
-        for kk in np.unique(k):
-            sel = k == kk
-            val[sel] = obstacle_distance(pts[sel], self.obstacles[kk : kk + 1])[:, 0]
-            gr[sel] = obstacle_distance_gradient(pts[sel], self.obstacles[kk : kk + 1])[:, 0]
-        val = val - self.rc2
+        pts = q[t, i]  # (c, 2)
         if not grad:
-            return val
-        return val, np.einsum("ck,ckp->cp", gr, self._S[t, i])
+            d = _signed_distance(pts, rects, "rectangles", False)  # (c, n)
+            return d[np.arange(len(t)), k] - self.rc2
+        d, g = _signed_distance(pts, rects, "rectangles", True)  # (c, n), (c, n, 2)
+        rows = np.arange(len(t))
+        return d[rows, k] - self.rc2, np.einsum("ck,ckp->cp", g[rows, k], self._S[t, i])
 
     def _term_vals(self, grad=False):
         if self.gamma is None:
@@ -831,16 +834,17 @@ class MPCController:
         best = {"x": None, "J": np.inf}
         tol = st.feas_tol
 
-        def note(x):
-            """Full re-check of every constraint at x; remember the best feasible point (Eqs. (23)-(25))."""
+        def note(x, always=False):
+            """Full re-check of every constraint at x if it would be the best point; keep the best feasible one."""
+            J = prob.objective_value(x)
+            if J >= best["J"] and not always:
+                return None
             v = prob.violation(x)
-            if v <= tol:
-                J = prob.objective_value(x)
-                if J < best["J"]:
-                    best["x"], best["J"] = x.copy(), J
+            if v <= tol and J < best["J"]:
+                best["x"], best["J"] = x.copy(), J
             return v
 
-        v0 = note(x0)
+        v0 = note(x0, always=True)
         info = {"warm_violation": v0, "nit": 0}
         feasible_label = "solved" if (prob.gamma is not None and gamma > 0) or st.terminal == "hard" else "solved:gamma<=0"
         if len(x0) == 0:
@@ -850,8 +854,11 @@ class MPCController:
         jscale = 1.0 / max(J0, prob.w_stage * prob.pred.n * prob.pred.H * 1e-6)
         status = None
 
+        evals = [0]
+
         def fun(x):
-            if time.perf_counter() > budget_end:
+            evals[0] += 1
+            if evals[0] > st.max_evals or time.perf_counter() > budget_end:
                 raise _Budget
             J, g = prob.cost(x)
             note(x)
@@ -873,7 +880,7 @@ class MPCController:
                 )
                 info["nit"] += int(res.nit)
                 info.update(slsqp_status=int(res.status), message=str(res.message))
-                v = note(res.x)
+                v = note(res.x, always=True)
                 if v <= tol:
                     break
                 # infeasible: add any left-out constraint that is violated, else restart SLSQP from its last
@@ -883,6 +890,7 @@ class MPCController:
                 start = res.x
         except _Budget:
             status = "cap"
+            info["capped"] = True
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
             info["exception"] = f"{type(exc).__name__}: {exc}"
             status = "solver-error"
