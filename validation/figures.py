@@ -19,6 +19,7 @@ once per process however many figures draw it.  Nothing is cached on disk.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import functools
 import importlib.resources
 import math
@@ -199,6 +200,23 @@ def main(out_dir="figures", quick=False):
         if hasattr(module, "report"):
             print(module.report(result[name]))
         print(f"[{name}: {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
+    # Fig. 5 needs the optional MuJoCo extra; without it, say so and go on.
+    if importlib.util.find_spec("mujoco") is None:
+        print("[fig5: skipped -- MuJoCo is not installed: python -m pip install -e '.[physics]']", file=sys.stderr)
+        result["fig5"] = None
+    else:
+        from . import fig5
+
+        t0 = time.perf_counter()
+        result["fig5"] = fig5.main(out_dir=out, quick=quick)
+        print(fig5.report(result["fig5"]))
+        print(f"[fig5: {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
+    # What each change of the corrected MPC setting buys (paper_notes.md, section 6).
+    from . import mpc_ablation
+
+    t0 = time.perf_counter()
+    result["mpc_ablation"] = mpc_ablation.main(out_dir=out, quick=quick)
+    print(f"[mpc_ablation: {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
     rows = summary(quick)
     write_json(out / "summary.json", {"quick": quick, "rows": rows})
     (out / "summary.md").write_text(summary_markdown(rows, quick))

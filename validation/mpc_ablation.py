@@ -42,9 +42,13 @@ QUICK = ["paper (as published)", "corrected", "corrected, Tp = 0.4 s"]
 
 
 def run_variant(sc, setting, overrides, seed=None, duration=None):
-    """One closed-loop run; returns its metrics dict."""
-    ctrl = MPCController.from_scenario(sc, setting=setting, **overrides)
-    res = simulate(sc, ctrl, seed=seed, duration=duration)
+    """One closed-loop run; returns its metrics dict (the unmodified settings come from the figures' run cache)."""
+    if not overrides:
+        from .figures import run
+
+        res = run("mpc", setting, duration, seed)
+    else:
+        res = simulate(sc, MPCController.from_scenario(sc, setting=setting, **overrides), seed=seed, duration=duration)
     m = res.metrics()
     m["aborted"] = res.aborted
     return m
