@@ -91,12 +91,18 @@ class IpoptResult:
         Total IPOPT iterations (all attempts).
     solve_time : float
         Wall time of the solver calls [s] (not the graph construction).
+    cpu_time : float
+        CPU time of the solver calls [s].
     build_time : float
         Wall time of building the graph and the solver object(s) [s].
     attempts : int
         1, or 2 when the selection had to be extended (as the controller does).
     n_constraints : int
-        Rows of the last attempt.
+        Rows handed to IPOPT in the last attempt.
+    n_constant : int
+        ``x``-independent rows left out (see :meth:`CasadiMPC.solve`).
+    constant_min : float
+        Smallest value of those rows (``inf`` if none) [m or m^2].
     """
 
     x: np.ndarray
@@ -105,9 +111,12 @@ class IpoptResult:
     success: bool
     iterations: int
     solve_time: float
+    cpu_time: float
     build_time: float
     attempts: int
     n_constraints: int
+    n_constant: int
+    constant_min: float
 
 
 class CasadiMPC:
@@ -204,7 +213,32 @@ class CasadiMPC:
         return ca.Function("mpc", [self.x], [self.J, ca.gradient(self.J, self.x), g, ca.jacobian(g, self.x)])
 
     # -- IPOPT ------------------------------------------------------------------------
-    def solve(self, x0, jscale, feas_tol, prune, extend=True):
+    def constant_rows(self, g):
+        """Rows of ``g`` that do not depend on ``x`` (structurally) and their values (Remark 1 delay window).
+
+        A predicted error ``E[t]`` with ``t <= m`` is fixed by the history
+        (the first input that the new gains shape acts at tick ``m + 1``), so
+        the pair/obstacle rows at those ticks are constants.
+
+        Parameters
+        ----------
+        g : casadi.SX
+
+        Returns
+        -------
+        mask : ndarray of bool, shape (rows,)
+        values : ndarray, shape (rows,)
+            ``g`` at ``x = 0`` (exact for the constant rows).
+        """
+        rows = int(g.shape[0])
+        if rows == 0:
+            return np.zeros(0, bool), np.zeros(0)
+        sp = ca.jacobian(g, self.x).sparsity()
+        nnz = np.diff(np.asarray(sp.T.colind()))  # non-zeros per row of the Jacobian
+        vals = np.asarray(ca.Function("g", [self.x], [g])(np.zeros(self.P)), float).reshape(-1)
+        return nnz == 0, vals
+
+    def solve(self, x0, jscale, feas_tol, prune, extend=True, drop_constant=True):
         """Solve with IPOPT from ``x0``; extend the selection once if the answer violates the full set (Eqs. (21)-(25)).
 
         The objective handed to IPOPT is ``jscale * J`` -- the same scaling
@@ -213,6 +247,14 @@ class CasadiMPC:
         :meth:`reference.mpc.MPCProblem.extend_selection` adds rows, the
         problem is solved once more from that answer with the enlarged
         selection (this mutates ``prob``'s selection).
+
+        ``drop_constant`` (default): rows that do not depend on ``x``
+        (:meth:`constant_rows`) are left out of the NLP -- nothing can change
+        them.  Kept, a constant row violated by even 1e-7 makes IPOPT end in
+        ``Infeasible_Problem_Detected`` after a long restoration phase,
+        while the controller accepts violations up to ``feas_tol``.  Their
+        smallest value is returned (below ``-feas_tol``: the problem is
+        infeasible for every ``x``).
 
         Parameters
         ----------
@@ -226,6 +268,8 @@ class CasadiMPC:
             The controller's prune distance for the extension [m].
         extend : bool
             Allow the second attempt.
+        drop_constant : bool
+            Leave the ``x``-independent rows out.
 
         Returns
         -------
@@ -233,20 +277,27 @@ class CasadiMPC:
         """
         prob = self.prob
         build = self.build_time
-        solve_t = 0.0
+        solve_t = cpu_t = 0.0
         iters = 0
         x = np.asarray(x0, float).copy()
-        status, success, attempts, ncons = "not-run", False, 0, 0
+        status, success, attempts, ncons, nconst, cmin = "not-run", False, 0, 0, 0, np.inf
         for attempt in range(2 if extend else 1):
             tb = time.perf_counter()
             g = self.constraint_expr()
+            if drop_constant:
+                mask, vals = self.constant_rows(g)
+                nconst = int(mask.sum())
+                cmin = float(vals[mask].min()) if nconst else np.inf
+                if nconst:
+                    g = g[np.flatnonzero(~mask).tolist()] if nconst < len(mask) else ca.SX(0, 1)
             ncons = int(g.shape[0])
             nlp = {"x": self.x, "f": float(jscale) * self.J, "g": g}
             solver = ca.nlpsol("ipopt_mpc", "ipopt", nlp, IPOPT_OPTIONS)
             build += time.perf_counter() - tb
-            ts = time.perf_counter()
+            ts, cs = time.perf_counter(), time.process_time()
             sol = solver(x0=x, lbx=-self.ub, ubx=self.ub, lbg=0.0, ubg=np.inf)
             solve_t += time.perf_counter() - ts
+            cpu_t += time.process_time() - cs
             st = solver.stats()
             attempts += 1
             iters += int(st.get("iter_count", 0))
@@ -255,7 +306,7 @@ class CasadiMPC:
             if prob.violation(x) <= feas_tol or not prob.extend_selection(x, prune):
                 break
         J = float(ca.Function("J", [self.x], [self.J])(x))
-        return IpoptResult(x, J, status, success, iters, solve_t, build, attempts, ncons)
+        return IpoptResult(x, J, status, success, iters, solve_t, cpu_t, build, attempts, ncons, nconst, cmin)
 
 
 def compare(prob, gain_bound, points, model=None):

@@ -150,9 +150,9 @@ class MPCSettings:
     gain_bound: float = 40.0
     margin: float = 0.01
     fallback: str = "shifted"
-    maxiter: int = 20
+    maxiter: int = 15
     restarts: int = 1
-    max_evals: int = 50
+    max_evals: int = 30
     time_budget: float = 0.5
     ftol: float = 1e-4
     prune: float = 0.2
