@@ -1,0 +1,92 @@
+"""Smoke tests of the MPC benchmark (issue 4): the CasADi model is the MPCProblem of Eqs. (21)-(25); the machinery runs.
+
+Skipped without the optional ``bench`` extra (casadi).
+"""
+
+import numpy as np
+import pytest
+
+casadi = pytest.importorskip("casadi")
+
+from benchmarks.bench_mpc import capture, formation_dict, solve_one  # noqa: E402
+from benchmarks.casadi_mpc import CasadiMPC, compare  # noqa: E402
+from reference.error_dynamics import zoh_discretize  # noqa: E402
+from reference.mpc import MPCProblem, Predictor  # noqa: E402
+from reference.scenario import scenario_from_dict  # noqa: E402
+from reference.simulation import build_planner  # noqa: E402
+
+
+def _problem(lam, tau_act, mm, gamma, seed=0):
+    """A hand-built problem: 3 robots, 2 gain blocks, pairs near Rc1, robot 2 inside a rectangle."""
+    rng = np.random.default_rng(seed)
+    n, H = 3, 14
+    model = zoh_discretize(lam, 0.01, tau_act, n)
+    bt = np.minimum(np.arange(H) // 6, 1)
+    bt[-1] = -1  # a tick with zero gains
+    params = [(b, i, i) for b in range(2) for i in range(n)] + [(b, 0, 1) for b in range(2)] + [(b, 1, 0) for b in range(2)]
+    pred = Predictor(model, mm, H, bt, params)
+    base = np.array([[0.0, 0.0], [0.95, 0.0], [3.0, 0.05]])
+    qd = base[None] + 0.01 * np.arange(H + 1)[:, None, None] * np.array([1.0, 0.2])
+    obstacles = np.array([[2.9, -0.2, 3.3, 0.3], [0.2, 0.9, 0.8, 1.2]])  # robot 2 starts inside the first
+    E_hist = rng.normal(scale=0.05, size=(mm + 1, n, 2))
+    u_hist = rng.normal(scale=0.1, size=(model.m + 1, n, 2))
+    w_term = np.zeros(H + 1)
+    w_term[-3:] = 0.05
+    prob = MPCProblem(pred, E_hist, u_hist, qd, obstacles, 0.91, 0.76, gamma, np.arange(H - 2, H + 1), 0.01, w_term, 1e-7 * np.ones(pred.P))
+    x0 = rng.normal(scale=0.5, size=pred.P)
+    prob.select(x0, 1e9)  # every constraint
+    return prob, x0, rng
+
+
+@pytest.mark.parametrize(
+    "lam, tau_act, mm, gamma",
+    [(-10.0, 0.025, 3, 0.3), (np.array([-10.0, -6.0, -12.0]), 0.02, 1, None), (-10.0, 0.0, 0, 0.1)],
+)
+def test_casadi_model_is_the_mpc_problem(lam, tau_act, mm, gamma):
+    """Cost, gradient, selected constraints (Eqs. (23)-(25)) and Jacobian agree to rounding: the problems are identical."""
+    prob, x0, rng = _problem(lam, tau_act, mm, gamma)
+    points = [x0, np.zeros_like(x0), x0 + rng.normal(scale=0.3, size=x0.shape)]
+    d = compare(prob, 40.0, points)
+    assert d["n_cons"] == prob.pred.H * (len(prob.pairs) + 3 * 2) + (0 if gamma is None else 3)
+    assert d["cost_rel"] < 1e-9 and d["cons"] < 1e-9
+    assert d["grad"] < 1e-9 * (1 + abs(prob.cost(x0)[0])) and d["jac"] < 1e-9
+
+
+def test_casadi_finds_the_constant_rows_of_the_delay_window():
+    """Rows at ticks 1..m (fixed by the history, Remark 1) are the x-independent ones."""
+    prob, _, _ = _problem(-10.0, 0.025, 3, None)
+    model = CasadiMPC(prob, 40.0)
+    mask, _ = model.constant_rows(model.constraint_expr())
+    m = prob.pred.m
+    ticks = np.r_[prob.sel_pair[:, 0], prob.sel_obs[:, 0]] + 1
+    np.testing.assert_array_equal(mask, ticks <= m)
+
+
+def test_formation_obstacle_pushes_neighbours_below_rc1():
+    """The planner's correction of a benchmark formation brings the pushed pair's desired distance into [0.75, 0.85] m."""
+    sc = scenario_from_dict(formation_dict(4, 7))
+    planner = build_planner(sc)
+    rect = sc.obstacles[0]  # below robot 0, pushes it towards robot 1
+    t = 0.5 * (rect[0] + rect[2]) / 0.75  # robot 0 abeam the obstacle centre
+    qd, _ = planner.desired_series(np.array([t]))
+    assert np.linalg.norm(qd[0, 0] - qd[0, 1]) > 1.3  # before sensing
+    planner.sense(t, qd[0])
+    qd2, _ = planner.desired_series(np.array([t]))
+    dist = np.linalg.norm(qd2[0, 0] - qd2[0, 1])
+    assert 0.75 - 1e-9 <= dist <= 0.85 + 1e-9 < sc.controller.rc1
+
+
+def test_bench_machinery_runs_on_a_short_run():
+    """Capture an active tick of a short run, re-solve it with SLSQP and IPOPT: the problem is the same, results complete."""
+    sc = scenario_from_dict(formation_dict(3, 3, duration=1.3))
+    ctrl, items, res = capture(sc, 1, seed=3)
+    assert res.aborted is None and len(items) == 1
+    assert "_solve" not in vars(ctrl)  # the capture hook is removed
+    rec = solve_one(ctrl, items[0])
+    assert rec["identity"]["cost_rel"] < 1e-9 and rec["identity"]["cons"] < 1e-9
+    for key in ("slsqp", "slsqp_uncapped", "ipopt"):
+        assert rec[key]["viol"] >= 0.0 and rec[key]["time"] > 0.0
+    for key in ("slsqp", "slsqp_uncapped"):
+        assert np.isfinite(rec[key]["gap"])
+    # the objective of both formulations at IPOPT's answer
+    assert rec["ipopt"]["J"] == pytest.approx(rec["ipopt"]["J_casadi"], rel=1e-9)
