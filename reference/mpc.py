@@ -123,6 +123,8 @@ class MPCSettings:
         SLSQP iteration cap per solve: the per-tick budget (deterministic, unlike a wall-time cap).
     restarts : int
         Extra SLSQP solves from the last iterate when the first ends infeasible.
+    hold_start : bool
+        Also try the warm start ``K = -Lambda`` (hold every error) when the shifted plan is infeasible.
     max_evals : int
         Cap on cost evaluations per tick over all solves (line searches included): with ``maxiter`` the
         deterministic per-tick budget; reaching it counts the tick as ``cap:best-feasible``.
@@ -153,6 +155,7 @@ class MPCSettings:
     maxiter: int = 15
     restarts: int = 1
     max_evals: int = 30
+    hold_start: bool = True
     time_budget: float = 0.5
     ftol: float = 1e-4
     prune: float = 0.2
@@ -174,6 +177,7 @@ _PAPER = dict(
     maxiter=40,
     restarts=1,
     max_evals=100,
+    hold_start=False,
     time_budget=0.5,
     ftol=1e-9,
     prune=1e9,
@@ -215,7 +219,10 @@ def settings_for(setting=None, table=None, controller=None):
         if key not in known or key == "setting":
             raise ScenarioError(f"mpc.{key}: unknown key (expected one of {', '.join(sorted(k for k in known if k != 'setting'))})")
         default = getattr(base, key)
-        if isinstance(default, str):
+        if isinstance(default, bool):
+            if not isinstance(val, bool):
+                raise ScenarioError(f"mpc.{key}: expected true or false, got {val!r}")
+        elif isinstance(default, str):
             choices = {"terminal": ("hard", "if-gamma-positive"), "terminal_cost": ("eq29", "cost-to-go"), "fallback": ("zero", "shifted")}[key]
             if val not in choices:
                 raise ScenarioError(f"mpc.{key}: expected one of {choices}, got {val!r}")
@@ -798,6 +805,19 @@ class MPCController:
         if self.L is None and self.prev_theta:
             x0 = np.array([self.prev_theta.get((("all", 0), i, j), 0.0) for (_, i, j) in keys]) / prob.scale
         zero = np.zeros_like(x0)
+        if st.hold_start and len(x0):
+            # A second warm start, "hold": K_ii = -lambda_i keeps every error where it is (Eq. (13) with
+            # K + Lambda = 0 on the diagonal).  Used when it violates the constraints less than the shifted
+            # plan -- typically right after a detection, when the shifted plan is K = 0.
+            hold = x0.copy()
+            diag = params[:, 1] == params[:, 2]
+            hold[diag] = -model.lam[params[diag, 1]] / prob.scale
+            prob.evaluate(x0, sens=False)
+            v_shift = prob.violation(x0)
+            if v_shift > st.feas_tol:
+                v_hold = prob.violation(hold)
+                if v_hold < v_shift:
+                    x0 = hold
         x, status, info = self._solve(prob, x0, zero, t0, gamma)
         theta = prob.scale * x
         Kb = pred.gains(theta)
