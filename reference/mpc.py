@@ -158,7 +158,7 @@ class MPCSettings:
     hold_start: bool = True
     time_budget: float = 0.5
     ftol: float = 1e-4
-    prune: float = 0.2
+    prune: float = 0.08
     couple: float = 0.3
     feas_tol: float = 1e-4
 
