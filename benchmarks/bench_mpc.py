@@ -3,9 +3,10 @@
 ``python -m benchmarks.bench_mpc [--quick] [--no-casadi] [--json PATH]``
 
 (a) The paper scenario (``validation/scenarios/paper.toml``, seed 1, its full
-    20 s), ``corrected`` and ``paper`` settings: per-tick solve time of the
-    controller (median, p95, max of ``SimResult.solve_time`` over the ticks
-    that solved a problem) and the wall time of the whole run.
+    20 s), ``corrected`` and ``paper`` settings, 3 runs each: per-tick solve
+    time of the controller (median, p95, max of ``SimResult.solve_time``, the
+    whole ``step``, over the ticks that solved a problem) and the wall (and
+    CPU) time of the whole run.
 (b) Formations of N = 3, 6, 10, 20 robots on parallel lines 1.2-1.5 m apart
     (fixed seeds) with square obstacles beside some lines, so that the
     planner's correction pushes a robot's desired path closer than ``Rc1``
@@ -32,8 +33,9 @@
     the two formulations (cost, gradient, constraints, Jacobian at the warm
     start and at the SLSQP answer).
 
-BLAS is limited to one thread (``threadpoolctl``, as :func:`reference.simulation.simulate`
-does); nothing else is changed.  Solve times are wall times on a shared
+BLAS is limited to one thread with ``threadpoolctl`` (as :func:`reference.simulation.simulate`
+does), numpy's OpenBLAS and the one CasADi bundles for IPOPT/MUMPS
+(registered with threadpoolctl under its file name); nothing else is changed.  Solve times are wall times on a shared
 machine: other processes running at the same time inflate them (the load
 average is recorded).
 """
@@ -146,9 +148,10 @@ def formation_dict(n, seed, duration=9.0, speed=0.75, spacing=(1.4, 1.5), thickn
 # ----------------------------------------------------------------------------- (a) the paper scenario
 
 
-def _tick_stats(res):
+def _tick_stats(res, cpu):
     solved = np.array([s != "no-measurement" for s in res.status], bool)
     st = res.solve_time[solved] * 1e3
+    m = res.metrics()
     return {
         "ticks": int(len(res.t)),
         "median_ms": float(np.median(st)),
@@ -156,32 +159,42 @@ def _tick_stats(res):
         "max_ms": float(st.max()),
         "mean_ms": float(st.mean()),
         "wall_s": float(res.wall_time),
-        "status_counts": res.metrics()["status_counts"],
-        "min_pair_distance": res.metrics()["min_pair_distance"],
-        "min_obstacle_distance": res.metrics()["min_obstacle_distance"],
+        "cpu_s": float(cpu),
+        "status_counts": m["status_counts"],
+        "min_pair_distance": m["min_pair_distance"],
+        "min_obstacle_distance": m["min_obstacle_distance"],
         "aborted": res.aborted,
     }
 
 
-def paper_runs(quick=False):
+def paper_runs(quick=False, repeats=3):
     """Per-tick solve time and run wall time on the paper scenario, both settings (Section 4, issue 4).
 
     Parameters
     ----------
     quick : bool
-        Run 1 s instead of the scenario's 20 s.
+        One run of 1 s instead of ``repeats`` runs of the scenario's 20 s.
+    repeats : int
+        Runs per setting (wall times on a shared machine vary from run to run).
 
     Returns
     -------
     dict
-        Per setting: ``median_ms, p95_ms, max_ms, mean_ms, wall_s, ...``.
+        Per setting: ``runs`` (per run: ``median_ms, p95_ms, max_ms, mean_ms,
+        wall_s, cpu_s, status_counts, ...``) and ``median`` (the median over
+        the runs of each timing).
     """
     sc = load_scenario(PAPER)
     out = {}
     for setting in ("corrected", "paper"):
-        ctrl = MPCController.from_scenario(sc, setting=setting)
-        res = simulate(sc, ctrl, seed=1, duration=1.0 if quick else None)
-        out[setting] = _tick_stats(res)
+        runs = []
+        for _ in range(1 if quick else repeats):
+            ctrl = MPCController.from_scenario(sc, setting=setting)
+            c0 = time.process_time()
+            res = simulate(sc, ctrl, seed=1, duration=1.0 if quick else None)
+            runs.append(_tick_stats(res, time.process_time() - c0))
+        keys = ("median_ms", "p95_ms", "max_ms", "mean_ms", "wall_s", "cpu_s")
+        out[setting] = {"runs": runs, "median": {k: float(np.median([r[k] for r in runs])) for k in keys}}
     return out
 
 
@@ -356,9 +369,14 @@ def summarize(n, recs, res):
             "max_violation": float(max(r[key]["viol"] for r in recs)),
             "statuses": dict(sorted({s: sum(r[key]["status"] == s for r in recs) for s in {r[key]["status"] for r in recs}}.items())),
         }
+        feas = [r[key]["viol"] <= r["feas_tol"] for r in recs]
+        row[key]["infeasible"] = int(len(recs) - sum(feas))
         if "gap" in recs[0][key]:
-            g = [r[key]["gap"] for r in recs]
-            row[key].update(gap_median=_q(g, 50), gap_max=float(np.max(g)), gap_min=float(np.min(g)))
+            # gaps only where both this answer and IPOPT's are feasible (an infeasible answer's cost says nothing)
+            g = [r[key]["gap"] for r, f in zip(recs, feas) if f and r["ipopt"]["viol"] <= r["feas_tol"]]
+            row[key].update(gap_n=len(g))
+            if g:
+                row[key].update(gap_median=_q(g, 50), gap_max=float(np.max(g)), gap_min=float(np.min(g)))
         if key == "ipopt":
             row[key]["build_median_ms"] = _q([r[key]["build"] * 1e3 for r in recs], 50)
             row[key]["iter_median"] = _q([r[key]["nit"] for r in recs], 50)
@@ -395,6 +413,7 @@ def formation_bench(counts=None, use_casadi=True, quick=False):
         ctrl, items, res = capture(sc, n_max, seed, duration=4.0 if quick else None)
         recs = [solve_one(ctrl, it, use_casadi) for it in items]
         rows.append(summarize(n, recs, res))
+        rows[-1]["per_problem"] = [_compact(r) for r in recs]
         print(_row_line(rows[-1]), flush=True)
     return rows
 
@@ -403,9 +422,9 @@ def formation_bench(counts=None, use_casadi=True, quick=False):
 
 
 HEADER = (
-    f"{'N':>3} {'#prob':>5} {'vars':>9} {'cons':>9} | "
+    f"{'N':>3} {'#prob':>5} {'vars':>7} {'cons':>8} | "
     f"{'SLSQP med/p95/max ms':>22} | {'SLSQP* med/p95/max ms':>22} | {'IPOPT med/p95/max ms':>22} | "
-    f"{'gap med/max':>17} | {'gap* med/max':>17} | {'viol SLSQP':>10} {'viol SLSQP*':>11} {'viol IPOPT':>10}"
+    f"{'gap med/max':>17} | {'gap* med/max':>17} | {'#infeas S/S*/I':>14} | {'max viol S / S* / I':>26}"
 )
 
 
@@ -414,16 +433,18 @@ def _fmt_t(d):
 
 
 def _row_line(r):
+    """One line of the printed table (see :data:`HEADER`)."""
     if not r.get("problems"):
         return f"{r['N']:>3} {0:>5}  (no active ticks captured)"
     ip = r.get("ipopt")
     s, s2 = r["slsqp"], r["slsqp_uncapped"]
     rng = lambda v: f"{v[0]}-{v[1]}" if v[0] != v[1] else f"{v[0]}"
     gap = lambda d: f"{d['gap_median']:+8.1e}/{d['gap_max']:+8.1e}" if "gap_median" in d else " " * 17
+    inf = f"{s['infeasible']}/{s2['infeasible']}/{ip['infeasible'] if ip else '-'}"
+    viol = f"{s['max_violation']:8.1e} {s2['max_violation']:8.1e} {(ip['max_violation'] if ip else float('nan')):8.1e}"
     return (
-        f"{r['N']:>3} {r['problems']:>5} {rng(r['vars']):>9} {rng(r['cons']):>9} | "
-        f"{_fmt_t(s)} | {_fmt_t(s2)} | {_fmt_t(ip) if ip else ' ' * 22} | {gap(s)} | {gap(s2)} | "
-        f"{s['max_violation']:10.1e} {s2['max_violation']:11.1e} {(ip['max_violation'] if ip else float('nan')):10.1e}"
+        f"{r['N']:>3} {r['problems']:>5} {rng(r['vars']):>7} {rng(r['cons']):>8} | "
+        f"{_fmt_t(s)} | {_fmt_t(s2)} | {_fmt_t(ip) if ip else ' ' * 22} | {gap(s)} | {gap(s2)} | {inf:>14} | {viol:>26}"
     )
 
 
@@ -445,6 +466,35 @@ def _machine():
         "numpy": np.__version__,
         "loadavg_start": list(os.getloadavg()),
     }
+
+
+def _register_casadi_blas():
+    """Make threadpoolctl see the OpenBLAS that CasADi bundles (``libcasadi-tp-openblas``), which MUMPS uses.
+
+    threadpoolctl does not know that file name; a controller subclass with its
+    prefix is registered and the library loaded (a one-variable IPOPT solve)
+    so that :func:`threadpoolctl.threadpool_limits` then limits it too.
+    """
+    import casadi as ca
+    from threadpoolctl import OpenBLASController, register
+
+    class CasadiOpenBLASController(OpenBLASController):
+        filename_prefixes = ("libcasadi-tp-openblas",)
+
+    register(CasadiOpenBLASController)
+    x = ca.SX.sym("x")
+    ca.nlpsol("load", "ipopt", {"x": x, "f": x * x}, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})(x0=1.0)
+
+
+def _compact(r):
+    """Per-problem numbers for the JSON (no arrays)."""
+    out = {k: r[k] for k in ("tick", "vars", "cons", "cons_full", "status_run")}
+    for key in ("slsqp", "slsqp_uncapped", "ipopt"):
+        if key in r:
+            out[key] = {k: v for k, v in r[key].items() if k != "x"}
+    if "identity" in r:
+        out["identity"] = r["identity"]
+    return out
 
 
 def main(quick=False, use_casadi=True, json_path=None):
@@ -476,15 +526,21 @@ def main(quick=False, use_casadi=True, json_path=None):
         "blas_threads": 1,
         "settings": {k: asdict(MPCController.from_scenario(sc, setting=k).settings) for k in ("corrected", "paper")},
     }
+    if use_casadi:
+        _register_casadi_blas()
     with threadpool_limits(limits=1, user_api="blas"):
+        from threadpoolctl import threadpool_info
+
+        out["blas_libraries"] = [(i["filepath"].rsplit("/", 1)[-1], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
         t0 = time.perf_counter()
         out["paper"] = paper_runs(quick)
-        print("(a) paper scenario, seed 1" + (" (quick: 1 s)" if quick else ", 20 s") + ": per-tick solve time [ms], run wall time [s]")
+        print("(a) paper scenario, seed 1" + (" (quick: 1 s)" if quick else ", 20 s") + ": per-tick solve time [ms], run wall/CPU time [s]")
         for k, v in out["paper"].items():
-            print(
-                f"  {k:<10} median {v['median_ms']:6.2f}  p95 {v['p95_ms']:6.2f}  max {v['max_ms']:6.2f}  "
-                f"wall {v['wall_s']:6.2f} s  statuses {v['status_counts']}"
-            )
+            for i, r in enumerate(v["runs"]):
+                print(
+                    f"  {k:<10} run {i}: median {r['median_ms']:6.2f}  p95 {r['p95_ms']:6.2f}  max {r['max_ms']:6.2f}  "
+                    f"wall {r['wall_s']:6.2f} s  cpu {r['cpu_s']:6.2f} s  min pair {r['min_pair_distance']:.4f} m  statuses {r['status_counts']}"
+                )
         print("(b) formations, corrected setting, ticks with active constraints")
         print(HEADER)
         out["formations"] = formation_bench(use_casadi=use_casadi, quick=quick)
