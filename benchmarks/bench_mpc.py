@@ -349,6 +349,9 @@ def summarize(n, recs, res):
     dict
     """
     row = {"N": n, "problems": len(recs), "run_ticks": int(len(res.t)), "run_status": res.metrics()["status_counts"]}
+    if len(res.t):
+        st = _tick_stats(res, float("nan"))
+        row["run"] = {k: st[k] for k in ("median_ms", "p95_ms", "max_ms", "wall_s", "min_pair_distance", "min_obstacle_distance")}
     if not recs:
         return row
     row["vars"] = [int(min(r["vars"] for r in recs)), int(max(r["vars"] for r in recs))]
@@ -406,7 +409,7 @@ def formation_bench(counts=None, use_casadi=True, quick=False):
         One row per N (see :func:`summarize`).
     """
     counts = ({3: 5} if quick else COUNTS) if counts is None else counts
-    rows = []
+    rows, runs = [], []
     for n, n_max in counts.items():
         seed = SEEDS.get(n, n)
         sc = scenario_from_dict(formation_dict(n, seed), source=f"formation N={n} seed={seed}")
@@ -415,6 +418,15 @@ def formation_bench(counts=None, use_casadi=True, quick=False):
         rows.append(summarize(n, recs, res))
         rows[-1]["per_problem"] = [_compact(r) for r in recs]
         print(_row_line(rows[-1]), flush=True)
+        if "run" in rows[-1]:
+            r = rows[-1]["run"]
+            runs.append(
+                f"  N={n:<3} closed loop {rows[-1]['run_ticks']} ticks: per-tick median {r['median_ms']:.1f} p95 {r['p95_ms']:.1f} max {r['max_ms']:.1f} ms, "
+                f"wall {r['wall_s']:.1f} s, min pair {r['min_pair_distance']:.4f} m, min obstacle {r['min_obstacle_distance']:.4f} m, "
+                f"statuses {rows[-1]['run_status']}"
+            )
+    print("closed loops of the formations (corrected MPC, whole runs):")
+    print("\n".join(runs))
     return rows
 
 
