@@ -233,3 +233,23 @@ def test_corrected_mpc_keeps_both_radii_on_the_paper_scenario(seed):
     last = max(e["t"] for e in m["detections"])
     err = np.linalg.norm(res.errors, axis=-1).max(axis=1)
     assert err[-1] < 1e-3 and err[res.t > last + 5.0].max() < 1e-2
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "finding: with delay jitter that crosses ticks (tau_ac uniform in [0.005, 0.045] s, samples 1-5 ticks old) "
+        "and 2 % packet loss, the corrected MPC comes to 0.862 m (seed 1) of Rc1 = 0.9 m: its predictor assumes the "
+        "current measurement age for the future and does not know which of its packets were lost (paper_notes.md, "
+        "section 6)"
+    ),
+)
+def test_corrected_mpc_keeps_rc1_with_delay_jitter_and_loss():
+    import dataclasses
+
+    sc = load_scenario(PAPER)
+    net = dataclasses.replace(sc.network, delay_ac={"kind": "uniform", "low": 0.005, "high": 0.045}, loss=0.02)
+    sc = dataclasses.replace(sc, network=net)
+    res = simulate(sc, MPCController.from_scenario(sc), seed=1)
+    assert res.metrics()["min_pair_distance"] >= sc.controller.rc1 - 1e-3
