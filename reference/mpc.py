@@ -66,7 +66,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .conditions import mu_lower_bound, max_sampling_interval, max_delay
-from .constraints import _signed_distance, gamma_bound
+from .constraints import _signed_distance, obstacle_gamma_terms, pair_gamma_terms
 from .error_dynamics import gains_from_matrix, zoh_discretize
 from .exceptions import ConditionError, ParameterError, ScenarioError
 from .simulation import ControlOutput
@@ -422,6 +422,8 @@ class MPCProblem:
     qd : ndarray, shape (H + 1, N, 2)
         Desired positions at ticks ``0..H`` [m].
     obstacles : ndarray, shape (n, 4)
+    obs_mask : ndarray, shape (N, n) of bool
+        Which robot is held to which obstacle's constraint (Eq. (23)): the ones it has sensed.
     rc1, rc2 : float
         Radii including the margin [m].
     gamma : float or None
@@ -443,6 +445,7 @@ class MPCProblem:
     u_hist: np.ndarray
     qd: np.ndarray
     obstacles: np.ndarray
+    obs_mask: np.ndarray
     rc1: float
     rc2: float
     gamma: float | None
@@ -536,8 +539,10 @@ class MPCProblem:
         q = self.qd + self._E
         rects = np.asarray(self.obstacles, float)
         if full:
-            # signed distance to each rectangle (constraints.obstacle_distance without re-validating each call)
-            return _signed_distance(q[1:], rects, "rectangles", False) - self.rc2  # (H, N, n)
+            # signed distance to each rectangle (constraints.obstacle_distance without re-validating each call);
+            # robot-obstacle pairs outside obs_mask do not constrain (large value)
+            d = _signed_distance(q[1:], rects, "rectangles", False) - self.rc2  # (H, N, n)
+            return np.where(self.obs_mask[None], d, 1e9)
         t = self.sel_obs[:, 0] + 1
         i, k = self.sel_obs[:, 1], self.sel_obs[:, 2]
         pts = q[t, i]  # (c, 2)
@@ -752,9 +757,20 @@ class MPCController:
         u_hist = np.stack([self.sent.get(k - model.m - 1 + r, np.zeros((n, 2))) for r in range(model.m + 1)])
         qd, _ = planner.desired_series(obs.t + delta * np.arange(H + 1))
         # only obstacles already sensed are known to the controller (Section 2: no prior map)
-        known = planner.obstacles[planner.detected.any(axis=0)] if len(planner.obstacles) else planner.obstacles
-        # gamma of Eq. (28) over the window [t, t + Tp]
-        gamma = gamma_bound(qd, known if len(known) else None, self.rc1, self.rc2)
+        # A robot is held to an obstacle's constraint (Eq. (23)) once IT has sensed it: its desired path is then
+        # bent around it.  Before that, the robot is farther than sensing_range (> Rc2) from it, and its
+        # uncorrected path may cut through the obstacle, which would make the problem infeasible for nothing.
+        det = planner.detected if len(planner.obstacles) else np.zeros((n, 0), bool)
+        cols = det.any(axis=0)
+        known = planner.obstacles[cols] if len(planner.obstacles) else planner.obstacles
+        obs_mask = det[:, cols]
+        # gamma of Eq. (28) over the window [t, t + Tp], with the same robot-obstacle pairs
+        terms = [pair_gamma_terms(qd, self.rc1).reshape(-1)] if n > 1 else []
+        if len(known):
+            og = obstacle_gamma_terms(qd, known, self.rc2)  # (H+1, N, n)
+            terms.append(og[:, obs_mask])
+        terms = np.concatenate([np.ravel(x) for x in terms]) if terms else np.zeros(0)
+        gamma = float(terms.min()) if terms.size else float("inf")
         use_terminal = st.terminal == "hard" or gamma > 0
         tau_ticks = max(1, int(round((self.ctx.tau_act + mm * delta) / delta)))
         term_ticks = np.arange(max(0, H - tau_ticks), H + 1)
@@ -791,6 +807,7 @@ class MPCController:
             u_hist,
             qd,
             known,
+            obs_mask,
             self.rc1 + st.margin,
             self.rc2 + st.margin,
             (max(gamma, 0.0) if use_terminal else None),

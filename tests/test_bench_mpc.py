@@ -32,7 +32,7 @@ def _problem(lam, tau_act, mm, gamma, seed=0):
     u_hist = rng.normal(scale=0.1, size=(model.m + 1, n, 2))
     w_term = np.zeros(H + 1)
     w_term[-3:] = 0.05
-    prob = MPCProblem(pred, E_hist, u_hist, qd, obstacles, 0.91, 0.76, gamma, np.arange(H - 2, H + 1), 0.01, w_term, 1e-7 * np.ones(pred.P))
+    prob = MPCProblem(pred, E_hist, u_hist, qd, obstacles, np.ones((n, len(obstacles)), bool), 0.91, 0.76, gamma, np.arange(H - 2, H + 1), 0.01, w_term, 1e-7 * np.ones(pred.P))
     x0 = rng.normal(scale=0.5, size=pred.P)
     prob.select(x0, 1e9)  # every constraint
     return prob, x0, rng

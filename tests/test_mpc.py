@@ -69,7 +69,7 @@ def _problem(seed, gamma=0.3):
     obst = np.array([[0.2, -1.2, 0.6, -0.8]])
     w_term = np.zeros(H + 1)
     w_term[-1] = 0.05
-    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4))
+    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, np.ones((n, 1), bool), 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4))
     x = rng.normal(scale=0.5, size=pr.P)
     prob.select(x, 10.0)  # keep every constraint
     return prob, x
