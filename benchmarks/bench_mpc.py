@@ -78,7 +78,7 @@ UNCAPPED = dict(maxiter=500, time_budget=10.0, max_evals=10**6)
 # ----------------------------------------------------------------------------- scenarios
 
 
-def formation_dict(n, seed, duration=9.0, speed=0.75, spacing=(1.4, 1.5), thickness=0.1):
+def formation_dict(n, seed, duration=9.0, speed=0.75, spacing=(1.3, 1.5), thickness=0.2):
     """Scenario dict: ``n`` robots on parallel lines, obstacles that push neighbours below ``Rc1`` (Section 4 set-up).
 
     Lines ``y = y_i`` (spacing ``s_i = y_{i+1} - y_i`` uniform in ``spacing``)
@@ -95,15 +95,16 @@ def formation_dict(n, seed, duration=9.0, speed=0.75, spacing=(1.4, 1.5), thickn
     is not squeezed from both sides at once.  Network and controller values
     are the paper's (scenario defaults).
 
-    With the defaults the far edge of an obstacle stays >= 0.85 m from the
-    other neighbour's line (``2 s - 1 - d - thickness``), above
-    ``Rc2 + margin``.  Closer (e.g. ``spacing=(1.3, 1.5), thickness=0.2``),
-    that neighbour's own, not yet corrected desired path runs within
-    ``Rc2`` of an obstacle another robot has sensed: the MPC problem is then
-    infeasible (``u_c = K e`` cannot move a robot whose error is zero) and
-    every robot gets the fallback -- see ``benchmarks/README.md``.  (With a
-    smaller ``d`` or planner clearance the robot itself passes the obstacle
-    closer than ``Rc2`` before it reaches its new desired path.)
+    The far edge of an obstacle is ``2 s - 1 - d - thickness`` (0.55-1.05 m
+    with the defaults) from the other neighbour's line, so that neighbour
+    may pass within ``Rc2`` of an obstacle that robot ``i`` sensed before it
+    senses it itself (before ``reference.mpc`` c015a20 this made the whole
+    problem infeasible -- ``u_c = K e`` cannot move a robot whose error is
+    zero -- and every robot got the fallback; ``spacing=(1.4, 1.5),
+    thickness=0.1`` avoids that geometry).  With a smaller ``d`` or planner
+    clearance the robot itself passes the obstacle closer than ``Rc2``
+    before it reaches its new desired path, and most ticks are infeasible
+    from their history on.
 
     Parameters
     ----------
