@@ -452,23 +452,11 @@ def run_metrics(res, rec, scenario, params=KheperaParams()):
     """
     m = res.metrics()
     err = np.linalg.norm(res.errors, axis=-1)  # (T, N)
-    out = {
-        "controller": m["controller"],
-        "duration": m["duration"],
-        "min_pair_distance": m["min_pair_distance"],
-        "min_pair_distance_per_pair": m.get("min_pair_distance_per_pair", {}),
-        "min_obstacle_distance": m["min_obstacle_distance"],
-        "time_below_rc1": m["time_below_rc1"],
-        "time_below_rc2": m["time_below_rc2"],
-        "final_tracking_error": m["final_tracking_error"],
-        "rms_tracking_error": float(np.sqrt(np.mean(err**2))) if err.size else float("nan"),
-        "max_tracking_error": m["max_tracking_error"],
-        "status_counts": m["status_counts"],
-        "solve_time_ms": m.get("solve_time_ms"),
-        "detections": m["detections"],
-        "aborted": m["aborted"],
-        "wall_time_s": m["wall_time_s"],
-    }
+    from .figures import key_metrics
+
+    out = key_metrics(m)
+    out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
+    out["detections"] = m["detections"]
     out.update(body_metrics(rec, scenario.obstacles, params.body_radius))
     out["contacts"] = contact_metrics(rec)
     out["saturation"] = saturation_metrics(rec)
