@@ -24,7 +24,10 @@
       whether the caps cost optimality;
     * ``IPOPT``: :class:`benchmarks.casadi_mpc.CasadiMPC`, the same problem
       written in CasADi, same warm start, same cost scaling, same selected
-      constraints (and the same one extension).
+      constraints, the same extension of the selection when an answer
+      violates a left-out row (at most ``restarts + 2`` solves, as the
+      controller), and the rows that no ``x`` can change (ticks ``1..m``,
+      fixed by the history) left out.
 
     For each: solve time, objective gap ``(J - J_ipopt) / |J_ipopt|`` (cost
     of :meth:`reference.mpc.MPCProblem.objective_value` at both answers),
@@ -307,7 +310,7 @@ def solve_one(ctrl, item, use_casadi=True):
         jscale = 1.0 / max(J0, prob.w_stage * prob.pred.n * prob.pred.H * 1e-6)  # as reference.mpc's _solve
         model = CasadiMPC(prob, st.gain_bound)
         rec["identity"] = compare(prob, st.gain_bound, [x0, rec["slsqp"]["x"]], model=model)
-        r = model.solve(x0, jscale, st.feas_tol, st.prune)
+        r = model.solve(x0, jscale, st.feas_tol, st.prune, attempts=getattr(st, "restarts", 0) + 2)
         rec["ipopt"] = {
             "x": r.x,
             "status": r.status,

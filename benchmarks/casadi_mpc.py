@@ -96,7 +96,7 @@ class IpoptResult:
     build_time : float
         Wall time of building the graph and the solver object(s) [s].
     attempts : int
-        1, or 2 when the selection had to be extended (as the controller does).
+        IPOPT solves made (more than 1 when the selection had to be extended, as the controller does).
     n_constraints : int
         Rows handed to IPOPT in the last attempt.
     n_constant : int
@@ -238,15 +238,16 @@ class CasadiMPC:
         vals = np.asarray(ca.Function("g", [self.x], [g])(np.zeros(self.P)), float).reshape(-1)
         return nnz == 0, vals
 
-    def solve(self, x0, jscale, feas_tol, prune, extend=True, drop_constant=True):
-        """Solve with IPOPT from ``x0``; extend the selection once if the answer violates the full set (Eqs. (21)-(25)).
+    def solve(self, x0, jscale, feas_tol, prune, attempts=3, drop_constant=True):
+        """Solve with IPOPT from ``x0``; extend the selection while the answer violates the full set (Eqs. (21)-(25)).
 
         The objective handed to IPOPT is ``jscale * J`` -- the same scaling
         the controller's SLSQP sees.  Like the controller, when the answer
         violates a constraint of the FULL set by more than ``feas_tol`` and
         :meth:`reference.mpc.MPCProblem.extend_selection` adds rows, the
-        problem is solved once more from that answer with the enlarged
-        selection (this mutates ``prob``'s selection).
+        problem is solved again from that answer with the enlarged
+        selection, at most ``attempts`` solves in all (this mutates
+        ``prob``'s selection).
 
         ``drop_constant`` (default): rows that do not depend on ``x``
         (:meth:`constant_rows`) are left out of the NLP -- nothing can change
@@ -266,8 +267,9 @@ class CasadiMPC:
             Feasibility tolerance of the full re-check [m or m^2].
         prune : float
             The controller's prune distance for the extension [m].
-        extend : bool
-            Allow the second attempt.
+        attempts : int
+            Largest number of IPOPT solves (the controller's SLSQP makes at
+            most ``restarts + 2``).
         drop_constant : bool
             Leave the ``x``-independent rows out.
 
@@ -281,7 +283,7 @@ class CasadiMPC:
         iters = 0
         x = np.asarray(x0, float).copy()
         status, success, attempts, ncons, nconst, cmin = "not-run", False, 0, 0, 0, np.inf
-        for attempt in range(2 if extend else 1):
+        for attempt in range(max(1, int(attempts))):
             tb = time.perf_counter()
             g = self.constraint_expr()
             if drop_constant:
