@@ -456,6 +456,8 @@ class MPCProblem:
     scale: float = 10.0
 
     def __post_init__(self):
+        # weight of ||E[n]||^2 at ticks 0..H: the stage cost (from tick 1) plus the terminal weights
+        self._w = self.w_stage * np.r_[0.0, np.ones(self.pred.H)] + self.w_term
         self._key = None
         self.n_eval = 0
         self.pairs = np.array([(i, j) for i in range(self.pred.n) for j in range(i + 1, self.pred.n)], int).reshape(-1, 2)
@@ -476,10 +478,9 @@ class MPCProblem:
         """Cost of Eq. (21) (discretized) and its gradient in ``x`` (Eq. (21))."""
         self.evaluate(x)
         E, S = self._E, self._S
-        sq = np.einsum("tnk,tnk->t", E, E)
-        w = self.w_stage * np.r_[0.0, np.ones(len(E) - 1)] + self.w_term
+        w = self._w
         theta = self.scale * x
-        J = float(w @ sq + self.w_gain @ (theta**2))
+        J = float(w @ np.einsum("tnk,tnk->t", E, E) + self.w_gain @ (theta**2))
         g = 2.0 * np.einsum("t,tnk,tnkp->p", w, E, S) + 2.0 * self.w_gain * theta
         return J, g * self.scale
 
@@ -590,8 +591,11 @@ class MPCProblem:
         return max(v, 0.0)
 
     def objective_value(self, x):
-        """Cost at ``x`` without the gradient (Eq. (21))."""
-        return self.cost(x)[0]
+        """Cost at ``x`` without the gradient, so without the sensitivities (Eq. (21))."""
+        self.evaluate(x, sens=False)
+        E = self._E
+        theta = self.scale * x
+        return float(self._w @ np.einsum("tnk,tnk->t", E, E) + self.w_gain @ (theta**2))
 
 
 # ----------------------------------------------------------------------------- the controller
