@@ -245,9 +245,13 @@ class CasadiMPC:
         the controller's SLSQP sees.  Like the controller, when the answer
         violates a constraint of the FULL set by more than ``feas_tol`` and
         :meth:`reference.mpc.MPCProblem.extend_selection` adds rows, the
-        problem is solved again from that answer with the enlarged
-        selection, at most ``attempts`` solves in all (this mutates
-        ``prob``'s selection).
+        problem is solved again with the enlarged selection, at most
+        ``attempts`` solves in all (this mutates ``prob``'s selection).
+        Unlike the controller's SLSQP (which goes on from its last iterate),
+        each solve starts from ``x0`` again: IPOPT's answer to a pruned
+        problem can lie far outside the region where the selection is
+        valid (gains at their bounds, rows violated by 0.8 m), and
+        restarting there ends in its restoration phase.
 
         ``drop_constant`` (default): rows that do not depend on ``x``
         (:meth:`constant_rows`) are left out of the NLP -- nothing can change
@@ -281,9 +285,10 @@ class CasadiMPC:
         build = self.build_time
         solve_t = cpu_t = 0.0
         iters = 0
-        x = np.asarray(x0, float).copy()
-        status, success, attempts, ncons, nconst, cmin = "not-run", False, 0, 0, 0, np.inf
-        for attempt in range(max(1, int(attempts))):
+        x0 = np.asarray(x0, float)
+        x = x0.copy()
+        status, success, n_solves, ncons, nconst, cmin = "not-run", False, 0, 0, 0, np.inf
+        for _ in range(max(1, int(attempts))):
             tb = time.perf_counter()
             g = self.constraint_expr()
             if drop_constant:
@@ -297,18 +302,18 @@ class CasadiMPC:
             solver = ca.nlpsol("ipopt_mpc", "ipopt", nlp, IPOPT_OPTIONS)
             build += time.perf_counter() - tb
             ts, cs = time.perf_counter(), time.process_time()
-            sol = solver(x0=x, lbx=-self.ub, ubx=self.ub, lbg=0.0, ubg=np.inf)
+            sol = solver(x0=x0, lbx=-self.ub, ubx=self.ub, lbg=0.0, ubg=np.inf)
             solve_t += time.perf_counter() - ts
             cpu_t += time.process_time() - cs
             st = solver.stats()
-            attempts += 1
+            n_solves += 1
             iters += int(st.get("iter_count", 0))
             status, success = str(st.get("return_status")), bool(st.get("success"))
             x = np.asarray(sol["x"], float).reshape(-1)
             if prob.violation(x) <= feas_tol or not prob.extend_selection(x, prune):
                 break
         J = float(ca.Function("J", [self.x], [self.J])(x))
-        return IpoptResult(x, J, status, success, iters, solve_t, cpu_t, build, attempts, ncons, nconst, cmin)
+        return IpoptResult(x, J, status, success, iters, solve_t, cpu_t, build, n_solves, ncons, nconst, cmin)
 
 
 def compare(prob, gain_bound, points, model=None):
