@@ -488,8 +488,16 @@ class MPCProblem:
         """Choose the constraints that enter the problem: near activity at ``x`` (Eqs. (23)-(24))."""
         self.evaluate(x)
         pv, ov = self._pair_vals(full=True), self._obs_vals(full=True)
-        self.sel_pair = np.argwhere(pv < prune) if pv.size else np.zeros((0, 2), int)
-        self.sel_obs = np.argwhere(ov < prune) if ov.size else np.zeros((0, 3), int)
+        self.sel_pair = self._changeable(np.argwhere(pv < prune)) if pv.size else np.zeros((0, 2), int)
+        self.sel_obs = self._changeable(np.argwhere(ov < prune)) if ov.size else np.zeros((0, 3), int)
+
+    def _changeable(self, rows):
+        """Drop the rows of ticks 1..m: the inputs already in flight fix them, no gain can change them.
+
+        Left in, a row violated by rounding makes SLSQP's subproblem infeasible; :meth:`violation` still
+        checks them (Eqs. (23)-(24)).
+        """
+        return rows[rows[:, 0] >= self.pred.m]
 
     def extend_selection(self, x, prune):
         """Add the constraints violated at ``x`` that were left out; True if any was added (Eqs. (23)-(24))."""
@@ -500,17 +508,16 @@ class MPCProblem:
             new = np.argwhere(pv < 0.0)
             rows = {tuple(r) for r in self.sel_pair.tolist()}
             extra = [r for r in new.tolist() if tuple(r) not in rows]
-            if extra:
-                self.sel_pair = np.vstack([self.sel_pair, np.argwhere(pv < prune)])
-                self.sel_pair = np.unique(self.sel_pair, axis=0)
+            if extra and len(self._changeable(np.asarray(extra).reshape(-1, 2))):
+                self.sel_pair = np.unique(np.vstack([self.sel_pair, self._changeable(np.argwhere(pv < prune))]), axis=0)
                 added = True
         ov = self._obs_vals(full=True)
         if ov.size:
             new = np.argwhere(ov < 0.0)
             rows = {tuple(r) for r in self.sel_obs.tolist()}
             extra = [r for r in new.tolist() if tuple(r) not in rows]
-            if extra:
-                self.sel_obs = np.unique(np.vstack([self.sel_obs, np.argwhere(ov < prune)]), axis=0)
+            if extra and len(self._changeable(np.asarray(extra).reshape(-1, 3))):
+                self.sel_obs = np.unique(np.vstack([self.sel_obs, self._changeable(np.argwhere(ov < prune))]), axis=0)
                 added = True
         return added
 

@@ -47,7 +47,8 @@ def test_casadi_model_is_the_mpc_problem(lam, tau_act, mm, gamma):
     prob, x0, rng = _problem(lam, tau_act, mm, gamma)
     points = [x0, np.zeros_like(x0), x0 + rng.normal(scale=0.3, size=x0.shape)]
     d = compare(prob, 40.0, points)
-    assert d["n_cons"] == prob.pred.H * (len(prob.pairs) + 3 * 2) + (0 if gamma is None else 3)
+    # ticks 1..m are fixed by the inputs in flight and left out of the selection (reference.mpc)
+    assert d["n_cons"] == (prob.pred.H - prob.pred.m) * (len(prob.pairs) + 3 * 2) + (0 if gamma is None else 3)
     assert d["cost_rel"] < 1e-9 and d["cons"] < 1e-9
     assert d["grad"] < 1e-9 * (1 + abs(prob.cost(x0)[0])) and d["jac"] < 1e-9
 

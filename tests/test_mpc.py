@@ -102,7 +102,10 @@ def test_violation_rechecks_the_full_set_not_only_the_selected_constraints():
     assert prob.constraints(x).size == (len(prob.term_ticks))
     v = prob.violation(x)
     prob.select(x, 10.0)
-    assert v == pytest.approx(max(0.0, -prob.constraints(x).min()), abs=1e-12)
+    # the selection never holds ticks 1..m (fixed by the inputs in flight); violation() still checks them
+    assert v >= max(0.0, -prob.constraints(x).min()) - 1e-12
+    full = np.concatenate([prob._pair_vals(full=True).ravel(), prob._obs_vals(full=True).ravel(), prob._term_vals()])
+    assert v == pytest.approx(max(0.0, -full.min()), abs=1e-12)
 
 
 def test_settings_defaults_and_file_overrides():
