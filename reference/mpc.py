@@ -664,15 +664,11 @@ class MPCController:
         self.sent = {}  # tick -> (N, 2) input sent (zero where the link was down)
         self.samples = [dict() for _ in range(self.n)]  # per robot: sample tick -> q (2,)
         self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
-        self.prev_tick = None
-        self.summary_counts = {}
-        self.last_info = {}
         self.mu_used = None
         if st.terminal_cost == "eq29":
             tau_nom = context.tau_act + self._nominal_meas_delay()
             mu_min = mu_lower_bound(context.lam, np.eye(self.n) * self.q_weight, self.delta, tau_nom)
             self.mu_used = st.mu if st.mu is not None else 1.01 * mu_min
-        self.solve_times = []
 
     def _nominal_meas_delay(self):
         net = self.ctx.scenario.network.delay_ac
@@ -840,7 +836,6 @@ class MPCController:
             hold = x0.copy()
             diag = params[:, 1] == params[:, 2]
             hold[diag] = -model.lam[params[diag, 1]] / prob.scale
-            prob.evaluate(x0, sens=False)
             v_shift = prob.violation(x0)
             if v_shift > st.feas_tol:
                 v_hold = prob.violation(hold)
