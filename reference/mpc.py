@@ -63,12 +63,13 @@ import time
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
+from scipy.linalg.lapack import dtbtrs
 from scipy.optimize import minimize
 
 from .conditions import mu_lower_bound, max_sampling_interval, max_delay
 from .constraints import _signed_distance, obstacle_gamma_terms, pair_gamma_terms
 from .error_dynamics import gains_from_matrix, zoh_discretize
-from .exceptions import ConditionError, ParameterError, ScenarioError
+from .exceptions import ConditionError, ParameterError, ScenarioError, SolverError
 from .simulation import ControlOutput
 
 __all__ = [
@@ -135,6 +136,9 @@ class MPCSettings:
         SLSQP tolerance on the (scaled) cost.
     prune : float
         Constraints whose predicted value exceeds this [m] at the warm start are left out (re-checked after).
+    thin : int
+        Of the constraints kept, only every ``thin``-th tick and the local minima in time of each pair
+        (robot-obstacle) distance enter SLSQP's problem (re-checked after; a violated row is added).
     couple : float
         Pairs whose desired distance stays above ``Rc1 + couple`` [m] over the horizon get no coupling gains.
     feas_tol : float
@@ -159,6 +163,7 @@ class MPCSettings:
     time_budget: float = 0.5
     ftol: float = 1e-4
     prune: float = 0.08
+    thin: int = 3
     couple: float = 0.3
     feas_tol: float = 1e-4
 
@@ -181,6 +186,7 @@ _PAPER = dict(
     time_budget=0.5,
     ftol=1e-9,
     prune=1e9,
+    thin=1,
     couple=1e9,
     feas_tol=1e-6,
 )
@@ -226,8 +232,8 @@ def settings_for(setting=None, table=None, controller=None):
             choices = {"terminal": ("hard", "if-gamma-positive"), "terminal_cost": ("eq29", "cost-to-go"), "fallback": ("zero", "shifted")}[key]
             if val not in choices:
                 raise ScenarioError(f"mpc.{key}: expected one of {choices}, got {val!r}")
-        elif key in ("maxiter", "restarts", "max_evals"):
-            lo = 1 if key == "maxiter" else 0
+        elif key in ("maxiter", "restarts", "max_evals", "thin"):
+            lo = 1 if key in ("maxiter", "thin") else 0
             if isinstance(val, bool) or not isinstance(val, int) or val < lo:
                 raise ScenarioError(f"mpc.{key}: expected an integer >= {lo}, got {val!r}")
         elif key == "mu" and val is None:
@@ -250,10 +256,22 @@ class Predictor:
 
     The recursion of :func:`reference.error_dynamics.predict`,
     ``E[n+1] = A_d E[n] + G_0 u[n-m] + G_1 u[n-m-1]``,
-    ``u[n] = K_{b(n)} E[n - m_meas]``, evaluated together with the forward
-    sensitivities ``dE[n] / d theta`` for the gain parameters ``theta``.
-    Because the loop delay spans ``m + m_meas + 1`` ticks, that many ticks
-    are advanced in one vectorized step.
+    ``u[n] = K_{b(n)} E[n - m_meas]``, written as one lower-triangular banded
+    linear system in the unknown errors ``E[1..H]`` (ordered tick-major,
+    robot-minor; the two coordinates are two right-hand sides):
+
+    .. math::
+        E[t] - A_d E[t-1] - G_0 K_{b(t-1-m)} E[t-1-m-m_{meas}]
+             - G_1 K_{b(t-2-m)} E[t-2-m-m_{meas}] = \text{(history terms)}.
+
+    The diagonal is 1 and the band is ``(m + m_meas + 3) N - 1`` wide, so one
+    LAPACK banded triangular solve (``dtbtrs``) replaces the tick-by-tick
+    loop.  The forward sensitivities ``S_p = dE / d theta_p`` solve the same
+    system, with the right-hand side ``G_0 D_p[t-1-m] + G_1 D_p[t-2-m]``,
+    ``D_p[n] = e_i E_j[n - m_meas]`` on the ticks whose input uses
+    ``theta_p = K_b[i, j]`` (zero elsewhere); a parameter's sensitivity is
+    zero until its block's first input acts, so each block's columns are
+    solved on the trailing part of the system only.
 
     Parameters
     ----------
@@ -270,51 +288,44 @@ class Predictor:
 
     def __init__(self, model, m_meas, steps, block_of_tick, params):
         self.model = model
-        self.n = model.n_robots
-        self.m = model.m
-        self.mm = int(m_meas)
-        self.H = int(steps)
+        n = self.n = model.n_robots
+        m = self.m = model.m
+        mm = self.mm = int(m_meas)
+        H = self.H = int(steps)
         self.bt = np.asarray(block_of_tick, int)
         self.params = np.asarray(params, int).reshape(-1, 3)
         self.P = len(self.params)
-        self.nb = int(self.bt.max()) + 1 if self.H and self.bt.max() >= 0 else 0
-        self.C = max(1, self.m + self.mm + 1)
-        # history offsets: E indices start at tick -mm, u indices at tick -(m+1)
-        self.e0 = self.mm
-        self.u0 = self.m + 1
-        lam = model.lam
-        C = self.C
-        j = np.arange(1, C + 1)
-        # E[c + j] = Ad^j E[c] + sum_{l < j} Ad^{j-1-l} W[c + l]
-        self.powA = model.Ad[None, :] ** j[:, None]  # (C, N)
-        lag = np.subtract.outer(np.arange(C), np.arange(C))  # a - b
-        L = np.where((lag >= 0)[:, :, None], model.Ad[None, None, :] ** np.maximum(lag, 0)[:, :, None], 0.0)
-        self.conv = L  # (C, C, N): row a = step j=a+1, col b = W index l=b
-        self.G0 = model.G0
-        self.G1 = model.G1
-        # parameter one-hot maps
-        self.p_block = self.params[:, 0]
-        self.p_row = self.params[:, 1]
-        self.p_col = self.params[:, 2]
-        self.R = np.zeros((self.n, self.P))
-        if self.P:
-            self.R[self.p_row, np.arange(self.P)] = 1.0
-        self._pidx = np.arange(self.P)
-        # equal lambda_i (the paper's Lambda = lambda I): scalar coefficients, one BLAS call per chunk
-        self.scalar = bool(np.all(model.lam == model.lam[0]))
-        self.powA_s = float(model.Ad[0]) ** j
-        self.conv_s = np.tril(float(model.Ad[0]) ** np.maximum(np.subtract.outer(np.arange(C), np.arange(C)), 0))
-        # Parameters ordered by block: the sensitivity to block b is zero until block b starts, so each
-        # chunk only carries the columns of the blocks begun so far (prefix[n] of them at tick n).
-        ordered = self.P == 0 or bool(np.all(np.diff(self.p_block) >= 0))
-        if ordered and self.H:
-            self.prefix = np.searchsorted(self.p_block, self.bt, side="right")
-            self.prefix[self.bt < 0] = 0
-            self.prefix = np.maximum.accumulate(self.prefix)
-        else:
-            self.prefix = np.full(self.H, self.P)
-        # mask[n, p] = 1 if the input at tick n uses parameter p
-        self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((self.H, 0))
+        self.nb = int(self.bt.max()) + 1 if H and self.bt.max() >= 0 else 0
+        self.p_block, self.p_row, self.p_col = self.params.T
+        # band storage of the system matrix (LAPACK, lower): ab[k, c] = A[c + k, c]
+        self.kd = (m + mm + 3) * n - 1
+        I, J = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
+        ab[0] = 1.0
+        self._ab = ab
+        self._ad = -np.tile(model.Ad, max(H - 1, 0))  # added after the gain entries (they share a diagonal if m + mm = 0)
+        # E[t'] (t' >= 1) enters the row of tick t' + 1 + m + mm through the input of tick t' + mm (G_0),
+        # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1)
+        self._band = []
+        for lag, G in ((1, model.G0), (2, model.G1)):
+            tp = np.arange(1, H - m - mm - lag + 1)
+            k = np.broadcast_to((lag + m + mm) * n + I - J, (len(tp), n, n))
+            c = ((tp - 1) * n)[:, None, None] + J[None]
+            self._band.append((k, c, tp + mm, -G[None, :, None]))
+        # direct terms of the sensitivities: D_p[n] = mask[n, p] e_{i_p} E_{j_p}[n - mm]
+        self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
+        self._g0p = model.G0[self.p_row][None, :, None]
+        self._g1p = model.G1[self.p_row][None, :, None]
+        # (first, last + 1 column, first unknown row) per block whose inputs act within the horizon; the
+        # parameters of a block are contiguous (sorted by block if they are not)
+        if self.P and np.any(np.diff(self.p_block) < 0):
+            raise ParameterError("params: expected the parameters ordered by block (non-decreasing block index)")
+        self._blocks = []
+        for b in np.unique(self.p_block):
+            ticks = np.flatnonzero(self.bt == b)
+            cols = np.flatnonzero(self.p_block == b)
+            if len(ticks) and ticks[0] + m + 1 <= H:
+                self._blocks.append((int(cols[0]), int(cols[-1]) + 1, int(ticks[0] + m) * n))
 
     def gains(self, theta):
         """Block matrices ``K_b`` (nb, N, N) from ``theta`` (Eq. (14) entries) (Remark 1)."""
@@ -343,64 +354,83 @@ class Predictor:
         S : ndarray, shape (H + 1, N, 2, P) or None
         U : ndarray, shape (H, N, 2)
             Inputs computed at ticks ``0..H-1``.
+
+        Raises
+        ------
+        SolverError
+            If LAPACK reports a failure of the triangular solve.
         """
-        n, H, C = self.n, self.H, self.C
-        mm, m = self.mm, self.m
-        P = self.P if sens else 0
-        Kb = self.gains(theta)
+        E, U, work = self.errors(theta, E_hist, u_hist)
+        return E, (self.sensitivities(work) if sens else None), U
+
+    def errors(self, theta, E_hist, u_hist):
+        """The errors alone, ``E[0..H]``, and what :meth:`sensitivities` reuses (Eq. (22), Remark 1).
+
+        Returns
+        -------
+        E : ndarray, shape (H + 1, N, 2)
+        U : ndarray, shape (H, N, 2)
+        work : tuple
+            The band matrix and the errors from tick ``-m_meas`` on, for :meth:`sensitivities`.
+        """
+        n, H, m, mm = self.n, self.H, self.m, self.mm
+        model = self.model
         Kt = np.zeros((H, n, n))
         act = self.bt >= 0
-        Kt[act] = Kb[self.bt[act]]
-        # Z[..., 0] = E and Z[..., 1:] = dE/dtheta; V[..., 0] = u and V[..., 1:] = du/dtheta
-        Z = np.zeros((mm + H + 1, n, 2, 1 + P))
-        Z[: mm + 1, :, :, 0] = E_hist
-        V = np.zeros((m + 1 + H, n, 2, 1 + P))
-        V[: m + 1, :, :, 0] = u_hist
-        scalar = self.scalar
-        if scalar:
-            a_pow, conv = self.powA_s, self.conv_s
-            g0, g1 = float(self.G0[0]), float(self.G1[0])
-        else:
-            G0 = self.G0[:, None, None]
-            G1 = self.G1[:, None, None]
-        e0, u0 = self.e0, self.u0
-        width = 2 * (1 + P)
-        e_done = 0  # E known up to tick e_done
-        u_done = -1  # u known up to tick u_done
-        while e_done < H:
-            # inputs computable: u[n] = K_n E[n - mm] needs E up to n - mm  ->  n <= e_done + mm
-            u_hi = min(H - 1, e_done + mm)
-            if u_hi > u_done:
-                a, b = u_done + 1, u_hi + 1
-                c = b - a
-                pa = int(self.prefix[b - 1]) if P else 0
-                Zd = Z[a - mm + e0 : b - mm + e0, :, :, : 1 + pa]  # (c, N, 2, 1+pa)
-                Vc = np.matmul(Kt[a:b], Zd.reshape(c, n, 2 * (1 + pa))).reshape(c, n, 2, 1 + pa)
-                if pa:
-                    # direct term: d u_i / d theta_p = E_j for the parameter (block, i, j) in use at the tick
-                    X = Zd[..., 0][:, self.p_col[:pa], :] * self.mask[a:b, :pa, None]  # (c, pa, 2)
-                    Vc[:, self.p_row[:pa], :, 1 + self._pidx[:pa]] += X.transpose(1, 0, 2)
-                V[a + u0 : b + u0, :, :, : 1 + pa] = Vc
-                u_done = u_hi
-            # errors computable: E[n+1] = Ad E[n] + G0 u[n-m] + G1 u[n-m-1]  ->  n <= u_done + m
-            e_hi = min(H, u_done + m + 1)
-            c = e_hi - e_done
-            lo = e_done - m + u0
-            last_u = e_hi - 1 - m  # newest input this chunk uses
-            pe = int(self.prefix[min(max(last_u, 0), H - 1)]) if (P and last_u >= 0) else 0
-            pe = max(pe, int(self.prefix[min(max(e_done - m - 1, 0), H - 1)]) if (P and e_done - m - 1 >= 0) else 0)
-            w = 1 + pe
-            base = Z[e_done + e0, :, :, :w]
-            if scalar:
-                W = g0 * V[lo : lo + c, :, :, :w] + g1 * V[lo - 1 : lo - 1 + c, :, :, :w]
-                Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = a_pow[:c, None, None, None] * base[None] + (conv[:c, :c] @ W.reshape(c, -1)).reshape(c, n, 2, w)
-            else:
-                W = G0 * V[lo : lo + c, :, :, :w] + G1 * V[lo - 1 : lo - 1 + c, :, :, :w]
-                Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = self.powA[:c, :, None, None] * base[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], W)
-            e_done = e_hi
-        Eout = Z[e0:, :, :, 0]
-        Sout = Z[e0:, :, :, 1:] if sens else None
-        return Eout, Sout, V[u0:, :, :, 0]
+        Kt[act] = self.gains(theta)[self.bt[act]]
+        ab = self._ab.copy(order="F")
+        for k, c, tick, G in self._band:
+            ab[k, c] = G * Kt[tick]
+        ab[n, : len(self._ad)] += self._ad
+        # history terms: inputs already sent (ticks < 0) and inputs of ticks 0..mm, which use E[<= 0] only
+        Uk = np.zeros((m + 1 + H, n, 2))
+        Uk[: m + 1] = u_hist
+        q = min(mm + 1, H)
+        Uk[m + 1 : m + 1 + q] = Kt[:q] @ E_hist[:q]
+        rhs = model.G0[None, :, None] * Uk[1 : H + 1] + model.G1[None, :, None] * Uk[:H]
+        rhs[0] += model.Ad[:, None] * E_hist[mm]
+        Efull = np.concatenate([E_hist, _tb_solve(ab, rhs.reshape(H * n, 2)).reshape(H, n, 2)])  # ticks -mm..H
+        return Efull[mm:], Kt @ Efull[:H], (ab, Efull)
+
+    def sensitivities(self, work):
+        """``dE[0..H] / d theta`` (H + 1, N, 2, P) from the ``work`` of :meth:`errors` (Eq. (22), Remark 1)."""
+        n, H, P = self.n, self.H, self.P
+        ab, Efull = work
+        S = np.zeros((H + 1, n, 2, P))
+        if P:
+            # R[t - 1, p] = G_0 D_p[t-1-m] + G_1 D_p[t-2-m] on row i_p (the only non-zero row of D_p)
+            Dp = np.zeros((self.m + 1 + H, P, 2))  # input ticks -(m+1)..H-1, zero before tick 0
+            Dp[self.m + 1 :] = Efull[:H, self.p_col, :] * self.mask[:, :, None]
+            R = self._g0p * Dp[1 : H + 1] + self._g1p * Dp[:H]  # (H, P, 2)
+            flat = S[1:].reshape(H * n, 2, P)
+            for c0, c1, r0 in self._blocks:
+                t0 = r0 // n  # r0 is a multiple of n: the block's first row tick, minus 1
+                w = c1 - c0
+                b = np.zeros((H - t0, n, w, 2))
+                b[:, self.p_row[c0:c1], np.arange(w), :] = R[t0:, c0:c1, :]
+                x = _tb_solve(ab[:, r0:], b.reshape((H - t0) * n, 2 * w))
+                flat[r0:, :, c0:c1] = x.reshape(-1, w, 2).transpose(0, 2, 1)
+        return S
+
+
+def _thin(vals, prune, stride):
+    """Rows ``vals < prune``, keeping every ``stride``-th tick and each local minimum in time (Eqs. (23)-(24))."""
+    near = vals < prune
+    if stride <= 1:
+        return np.argwhere(near)
+    t = np.arange(len(vals)).reshape((-1,) + (1,) * (vals.ndim - 1))
+    prev = np.concatenate([np.full_like(vals[:1], np.inf), vals[:-1]])
+    nxt = np.concatenate([vals[1:], np.full_like(vals[:1], np.inf)])
+    keep = near & ((t % stride == 0) | ((vals <= prev) & (vals <= nxt)))
+    return np.argwhere(keep)
+
+
+def _tb_solve(ab, b):
+    """Solve ``A x = b``, ``A`` unit lower triangular in LAPACK band storage ``ab`` (Remark 1 predictor)."""
+    x, info = dtbtrs(ab, b, uplo="L", diag="U")
+    if info != 0:
+        raise SolverError(f"banded triangular solve (LAPACK dtbtrs): expected info = 0, got {info}")
+    return x
 
 
 # ----------------------------------------------------------------------------- one problem
@@ -438,6 +468,9 @@ class MPCProblem:
         Gain penalty per parameter (``rho * delta * ticks of use``).
     scale : float
         ``theta = scale * x``.
+    thin : int
+        Of a near-active constraint, keep every ``thin``-th tick and its local minima in time
+        (:meth:`select`); the full set is re-checked on every answer.
     """
 
     pred: Predictor
@@ -454,6 +487,7 @@ class MPCProblem:
     w_term: np.ndarray
     w_gain: np.ndarray
     scale: float = 10.0
+    thin: int = 1
 
     def __post_init__(self):
         # weight of ||E[n]||^2 at ticks 0..H: the stage cost (from tick 1) plus the terminal weights
@@ -463,33 +497,36 @@ class MPCProblem:
         self.pairs = np.array([(i, j) for i in range(self.pred.n) for j in range(i + 1, self.pred.n)], int).reshape(-1, 2)
         self.sel_pair = None  # (tick, pair) rows kept
         self.sel_obs = None  # (tick, robot, obstacle) rows kept
+        self._cons = None  # selected constraint values at the cached x
 
     # -- evaluation, cached by x ------------------------------------------------------
     def evaluate(self, x, sens=True):
-        """Predicted trajectory at scaled gains ``x`` (cached) (Eq. (22))."""
+        """Predicted trajectory at scaled gains ``x``, and its sensitivities if ``sens`` (both cached) (Eq. (22))."""
         key = x.tobytes()
-        if self._key == key and (self._S is not None or not sens):
-            return
-        self.n_eval += 1
-        E, S, U = self.pred.run(self.scale * x, self.E_hist, self.u_hist, sens=sens)
-        self._key, self._E, self._S, self._U = key, E, S, U
+        if self._key != key:
+            self.n_eval += 1
+            self._E, self._U, self._work = self.pred.errors(self.scale * x, self.E_hist, self.u_hist)
+            self._key, self._S, self._cons = key, None, None
+        if sens and self._S is None:
+            self._S = self.pred.sensitivities(self._work)
+
+    def gradient(self, x):
+        """Gradient of the cost of Eq. (21) in ``x`` (Eq. (21))."""
+        self.evaluate(x)
+        g = 2.0 * np.einsum("t,tnk,tnkp->p", self._w, self._E, self._S) + 2.0 * self.w_gain * (self.scale * x)
+        return g * self.scale
 
     def cost(self, x):
         """Cost of Eq. (21) (discretized) and its gradient in ``x`` (Eq. (21))."""
-        self.evaluate(x)
-        E, S = self._E, self._S
-        w = self._w
-        theta = self.scale * x
-        J = float(w @ np.einsum("tnk,tnk->t", E, E) + self.w_gain @ (theta**2))
-        g = 2.0 * np.einsum("t,tnk,tnkp->p", w, E, S) + 2.0 * self.w_gain * theta
-        return J, g * self.scale
+        return self.objective_value(x), self.gradient(x)
 
     def select(self, x, prune):
         """Choose the constraints that enter the problem: near activity at ``x`` (Eqs. (23)-(24))."""
-        self.evaluate(x)
+        self.evaluate(x, sens=False)
         pv, ov = self._pair_vals(full=True), self._obs_vals(full=True)
-        self.sel_pair = self._changeable(np.argwhere(pv < prune)) if pv.size else np.zeros((0, 2), int)
-        self.sel_obs = self._changeable(np.argwhere(ov < prune)) if ov.size else np.zeros((0, 3), int)
+        self.sel_pair = self._changeable(_thin(pv, prune, self.thin)) if pv.size else np.zeros((0, 2), int)
+        self.sel_obs = self._changeable(_thin(ov, prune, self.thin)) if ov.size else np.zeros((0, 3), int)
+        self._cons = None
 
     def _changeable(self, rows):
         """Drop the rows of ticks 1..m: the inputs already in flight fix them, no gain can change them.
@@ -500,25 +537,23 @@ class MPCProblem:
         return rows[rows[:, 0] >= self.pred.m]
 
     def extend_selection(self, x, prune):
-        """Add the constraints violated at ``x`` that were left out; True if any was added (Eqs. (23)-(24))."""
+        """Add the constraints violated at ``x`` that were left out; True if any was added (Eqs. (23)-(24)).
+
+        With them, the rows that :meth:`select` would choose at ``x`` (near activity, thinned) are added too.
+        """
         self.evaluate(x, sens=False)
         added = False
-        pv = self._pair_vals(full=True)
-        if pv.size:
-            new = np.argwhere(pv < 0.0)
-            rows = {tuple(r) for r in self.sel_pair.tolist()}
-            extra = [r for r in new.tolist() if tuple(r) not in rows]
-            if extra and len(self._changeable(np.asarray(extra).reshape(-1, 2))):
-                self.sel_pair = np.unique(np.vstack([self.sel_pair, self._changeable(np.argwhere(pv < prune))]), axis=0)
+        for name, vals in (("sel_pair", self._pair_vals(full=True)), ("sel_obs", self._obs_vals(full=True))):
+            if not vals.size:
+                continue
+            have = getattr(self, name)
+            new = self._changeable(np.argwhere(vals < 0.0))
+            known = {tuple(r) for r in have.tolist()}
+            if any(tuple(r) not in known for r in new.tolist()):
+                setattr(self, name, np.unique(np.vstack([have, new, self._changeable(_thin(vals, prune, self.thin))]), axis=0))
                 added = True
-        ov = self._obs_vals(full=True)
-        if ov.size:
-            new = np.argwhere(ov < 0.0)
-            rows = {tuple(r) for r in self.sel_obs.tolist()}
-            extra = [r for r in new.tolist() if tuple(r) not in rows]
-            if extra and len(self._changeable(np.asarray(extra).reshape(-1, 3))):
-                self.sel_obs = np.unique(np.vstack([self.sel_obs, self._changeable(np.argwhere(ov < prune))]), axis=0)
-                added = True
+        if added:
+            self._cons = None
         return added
 
     def _pair_vals(self, full=False, grad=False):
@@ -572,9 +607,11 @@ class MPCProblem:
         return val, -2.0 * np.einsum("tnk,tnkp->tp", E, self._S[self.term_ticks])
 
     def constraints(self, x):
-        """Selected constraint values (``>= 0`` feasible) (Eqs. (23)-(25))."""
-        self.evaluate(x)
-        return np.concatenate([self._pair_vals(), self._obs_vals(), self._term_vals()])
+        """Selected constraint values (``>= 0`` feasible; cached, do not modify) (Eqs. (23)-(25))."""
+        self.evaluate(x, sens=False)
+        if self._cons is None:
+            self._cons = np.concatenate([self._pair_vals(), self._obs_vals(), self._term_vals()])
+        return self._cons
 
     def constraints_jac(self, x):
         """Jacobian of :meth:`constraints` in ``x`` (Eqs. (23)-(25))."""
@@ -823,6 +860,7 @@ class MPCController:
             w_term,
             w_gain,
             scale=10.0,
+            thin=st.thin,
         )
         # warm start: previous plan shifted (absolute blocks), zero for new entries
         x0 = np.array([self.prev_theta.get(key, 0.0) for key in keys]) / prob.scale
@@ -880,8 +918,12 @@ class MPCController:
         def note(x, always=False):
             """Full re-check of every constraint at x if it would be the best point; keep the best feasible one."""
             J = prob.objective_value(x)
-            if J >= best["J"] and not always:
-                return None
+            if not always:
+                if J >= best["J"]:
+                    return None
+                sel = prob.constraints(x)  # the selected rows (cached for SLSQP's own call at x)
+                if sel.size and sel.min() < -tol:
+                    return None  # infeasible on a selected row: no need for the full re-check
             v = prob.violation(x)
             if v <= tol and J < best["J"]:
                 best["x"], best["J"] = x.copy(), J
@@ -903,9 +945,12 @@ class MPCController:
             evals[0] += 1
             if evals[0] > st.max_evals or time.perf_counter() > budget_end:
                 raise _Budget
-            J, g = prob.cost(x)
+            J = prob.objective_value(x)
             note(x)
-            return J * jscale, g * jscale
+            return J * jscale
+
+        def grad(x):  # SLSQP asks for it at its iterates only, not at line-search points
+            return prob.gradient(x) * jscale
 
         res = None
         start = x0
@@ -915,7 +960,7 @@ class MPCController:
                 res = minimize(
                     fun,
                     start,
-                    jac=True,
+                    jac=grad,
                     method="SLSQP",
                     bounds=bounds,
                     constraints=[{"type": "ineq", "fun": prob.constraints, "jac": prob.constraints_jac}] if n_cons else [],
@@ -934,7 +979,7 @@ class MPCController:
         except _Budget:
             status = "cap"
             info["capped"] = True
-        except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError, SolverError) as exc:
             info["exception"] = f"{type(exc).__name__}: {exc}"
             status = "solver-error"
         info["n_eval"] = prob.n_eval

@@ -32,9 +32,10 @@ def test_remark1_predictor_equals_reference_recursion(tau_act, mm, lam):
     theta = rng.normal(scale=5.0, size=pr.P)
     E_hist = rng.normal(size=(mm + 1, n, 2))
     u_hist = rng.normal(size=(model.m + 1, n, 2))
-    E, S, _ = pr.run(theta, E_hist, u_hist)
-    E_ref, _ = predict(model, E_hist, pr.gains(theta)[bt], u_hist, m_meas=mm)
+    E, S, U = pr.run(theta, E_hist, u_hist)
+    E_ref, u_ref = predict(model, E_hist, pr.gains(theta)[bt], u_hist, m_meas=mm)
     np.testing.assert_allclose(E, E_ref, atol=1e-12)
+    np.testing.assert_allclose(U, u_ref, atol=1e-12)
 
 
 @given(st.integers(0, 10_000))
