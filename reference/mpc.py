@@ -67,7 +67,7 @@ from scipy.linalg.lapack import dtbtrs
 from scipy.optimize import minimize
 
 from .conditions import mu_lower_bound, max_sampling_interval, max_delay
-from .constraints import _signed_distance, obstacle_gamma_terms, pair_gamma_terms
+from .constraints import _rect_distance_rows, _signed_distance, obstacle_gamma_terms, pair_gamma_terms
 from .error_dynamics import gains_from_matrix, zoh_discretize
 from .exceptions import ConditionError, ParameterError, ScenarioError, SolverError
 from .simulation import ControlOutput
@@ -316,16 +316,16 @@ class Predictor:
         self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
         self._g0p = model.G0[self.p_row][None, :, None]
         self._g1p = model.G1[self.p_row][None, :, None]
-        # (first, last + 1 column, first unknown row) per block whose inputs act within the horizon; the
-        # parameters of a block are contiguous (sorted by block if they are not)
-        if self.P and np.any(np.diff(self.p_block) < 0):
-            raise ParameterError("params: expected the parameters ordered by block (non-decreasing block index)")
+        # (columns, first unknown row) per block whose inputs act within the horizon (a slice when the
+        # block's parameters are contiguous, as MPCController orders them)
         self._blocks = []
         for b in np.unique(self.p_block):
             ticks = np.flatnonzero(self.bt == b)
             cols = np.flatnonzero(self.p_block == b)
             if len(ticks) and ticks[0] + m + 1 <= H:
-                self._blocks.append((int(cols[0]), int(cols[-1]) + 1, int(ticks[0] + m) * n))
+                if np.all(np.diff(cols) == 1):
+                    cols = slice(int(cols[0]), int(cols[-1]) + 1)
+                self._blocks.append((cols, int(ticks[0] + m) * n))
 
     def gains(self, theta):
         """Block matrices ``K_b`` (nb, N, N) from ``theta`` (Eq. (14) entries) (Remark 1)."""
@@ -403,13 +403,14 @@ class Predictor:
             Dp[self.m + 1 :] = Efull[:H, self.p_col, :] * self.mask[:, :, None]
             R = self._g0p * Dp[1 : H + 1] + self._g1p * Dp[:H]  # (H, P, 2)
             flat = S[1:].reshape(H * n, 2, P)
-            for c0, c1, r0 in self._blocks:
+            for cols, r0 in self._blocks:
                 t0 = r0 // n  # r0 is a multiple of n: the block's first row tick, minus 1
-                w = c1 - c0
+                rows = self.p_row[cols]
+                w = len(rows)
                 b = np.zeros((H - t0, n, w, 2))
-                b[:, self.p_row[c0:c1], np.arange(w), :] = R[t0:, c0:c1, :]
+                b[:, rows, np.arange(w), :] = R[t0:, cols, :]
                 x = _tb_solve(ab[:, r0:], b.reshape((H - t0) * n, 2 * w))
-                flat[r0:, :, c0:c1] = x.reshape(-1, w, 2).transpose(0, 2, 1)
+                flat[r0:, :, cols] = x.reshape(-1, w, 2).transpose(0, 2, 1)
         return S
 
 
@@ -590,11 +591,9 @@ class MPCProblem:
         i, k = self.sel_obs[:, 1], self.sel_obs[:, 2]
         pts = q[t, i]  # (c, 2)
         if not grad:
-            d = _signed_distance(pts, rects, "rectangles", False)  # (c, n)
-            return d[np.arange(len(t)), k] - self.rc2
-        d, g = _signed_distance(pts, rects, "rectangles", True)  # (c, n), (c, n, 2)
-        rows = np.arange(len(t))
-        return d[rows, k] - self.rc2, np.einsum("ck,ckp->cp", g[rows, k], self._S[t, i])
+            return _rect_distance_rows(pts, rects[k], False) - self.rc2
+        d, g = _rect_distance_rows(pts, rects[k], True)  # (c,), (c, 2)
+        return d - self.rc2, np.einsum("ck,ckp->cp", g, self._S[t, i])
 
     def _term_vals(self, grad=False):
         if self.gamma is None:
@@ -701,6 +700,9 @@ class MPCController:
         self.sent = {}  # tick -> (N, 2) input sent (zero where the link was down)
         self.samples = [dict() for _ in range(self.n)]  # per robot: sample tick -> q (2,)
         self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
+        self._qd = {}  # tick -> desired positions (N, 2), valid while the planner's detections are unchanged
+        self._qd_version = None
+        self._predictors = {}  # (m_meas, block pattern, parameters) -> Predictor (its band structure is reused)
         self.mu_used = None
         if st.terminal_cost == "eq29":
             tau_nom = context.tau_act + self._nominal_meas_delay()
@@ -726,7 +728,7 @@ class MPCController:
         return out
 
     # -- the tick ----------------------------------------------------------------------
-    def _reconstruct(self, obs, planner, mm):
+    def _reconstruct(self, obs, mm):
         """Errors at ticks ``k-mm..k`` from the newest samples and the in-flight inputs (Fig. 2, Eq. (10))."""
         k, n, model = obs.tick, self.n, self.model
         delta = self.delta
@@ -740,7 +742,7 @@ class MPCController:
         first = k - mm
         lo = int(min(first, newest.min()))
         ticks = np.arange(lo, k + 1)
-        qd, _ = planner.desired_series(ticks * delta)
+        qd = self._desired(ticks)
         for i in range(n):
             s = newest[i]
             traj = np.zeros((len(ticks), 2))
@@ -765,6 +767,33 @@ class MPCController:
             for tk in [t for t in self.samples[i] if t < k - 50]:
                 del self.samples[i][tk]
         return E_hist
+
+    def _desired(self, ticks):
+        """Desired positions (T, N, 2) at ``ticks`` [m], cached per tick until a detection bends a path (Section 2)."""
+        planner = self.ctx.planner
+        version = planner.detected.tobytes()
+        if version != self._qd_version:
+            self._qd, self._qd_version = {}, version
+        cache = self._qd
+        missing = [int(t) for t in ticks if int(t) not in cache]
+        if missing:
+            qd, _ = planner.desired_series(np.asarray(missing, float) * self.delta)
+            cache.update(zip(missing, qd))
+            if len(cache) > 4 * (self.H + 64):  # keep the window in use
+                lo = int(min(ticks))
+                for t in [t for t in cache if t < lo]:
+                    del cache[t]
+        return np.stack([cache[int(t)] for t in ticks])
+
+    def _predictor(self, mm, bt, params):
+        """The :class:`Predictor` of this structure, built once (Remark 1)."""
+        key = (mm, bt.tobytes(), params.tobytes())
+        pred = self._predictors.get(key)
+        if pred is None:
+            if len(self._predictors) > 256:
+                self._predictors.clear()
+            pred = self._predictors[key] = Predictor(self.model, mm, self.H, bt, params)
+        return pred
 
     def _blocks(self, k):
         """Absolute block of each future tick and the list of blocks (Remark 1; Eq. (A.5) shifting)."""
@@ -797,9 +826,9 @@ class MPCController:
             return ControlOutput(np.zeros((n, 2)), np.zeros((n, n)), "no-measurement", time.perf_counter() - t0, {})
         ages = np.round((obs.t - obs.t_sample) / delta).astype(int)
         mm = int(ages.max())
-        E_hist = self._reconstruct(obs, planner, mm)
+        E_hist = self._reconstruct(obs, mm)
         u_hist = np.stack([self.sent.get(k - model.m - 1 + r, np.zeros((n, 2))) for r in range(model.m + 1)])
-        qd, _ = planner.desired_series(obs.t + delta * np.arange(H + 1))
+        qd = self._desired(k + np.arange(H + 1))
         # only obstacles already sensed are known to the controller (Section 2: no prior map)
         # A robot is held to an obstacle's constraint (Eq. (23)) once IT has sensed it: its desired path is then
         # bent around it.  Before that, the robot is farther than sensing_range (> Rc2) from it, and its
@@ -833,7 +862,7 @@ class MPCController:
                 params.append((b, j, i))
                 keys.append((blk, j, i))
         params = np.asarray(params, int)
-        pred = Predictor(model, mm, H, bt, params)
+        pred = self._predictor(mm, bt, params)
         # weights
         w_stage = delta * self.q_weight
         w_term = np.zeros(H + 1)

@@ -10,6 +10,7 @@ from hypothesis.extra.numpy import arrays
 
 from reference import NonFiniteError, ParameterError, ShapeError
 from reference.constraints import (
+    _rect_distance_rows,
     gamma_bound,
     obstacle_constraint,
     obstacle_constraint_gradient,
@@ -108,6 +109,18 @@ def test_rectangle_signed_distance_written_out():
 def test_rectangle_distance_matches_the_box_sdf_formula(pts, rects):
     expected = np.array([[box_sdf(p, r) for r in rects] for p in pts]).reshape(6, len(rects))
     np.testing.assert_allclose(obstacle_distance(pts, rects), expected, atol=1e-12)
+
+
+@given(arrays(float, (6, 2), elements=coord), rectangles(), st.data())
+def test_rowwise_rectangle_distance_is_the_all_pairs_one_picked(pts, rects, data):
+    """The MPC's one-rectangle-per-point distance (Eq. (23) rows) equals the all-pairs one, value and gradient."""
+    assume(len(rects) > 0)
+    pick = np.array(data.draw(st.lists(st.integers(0, len(rects) - 1), min_size=6, max_size=6)))
+    d, g = _rect_distance_rows(pts, np.asarray(rects, float)[pick], True)
+    rows = np.arange(6)
+    np.testing.assert_array_equal(d, obstacle_distance(pts, rects)[rows, pick])
+    np.testing.assert_array_equal(g, obstacle_distance_gradient(pts, rects)[rows, pick])
+    np.testing.assert_array_equal(_rect_distance_rows(pts, np.asarray(rects, float)[pick], False), d)
 
 
 def central_fd(f, x, h=1e-6):
