@@ -160,21 +160,24 @@ def _signed_distance(p, obs, kind, want_grad):
 
 
 def _rect_distance_rows(p, rects, want_grad):
-    """Signed distance (and gradient) of each point ``p`` (M, 2) to its own rectangle ``rects`` (M, 4).
+    """Signed distance (and gradient) of each point ``p`` (..., 2) to its own rectangle ``rects`` (..., 4).
 
-    Row ``r`` equals ``_signed_distance(p[r:r+1], rects[r:r+1], "rectangles", ...)`` (same tie rule); one
-    rectangle per point instead of all of them (the selected rows of Eq. (23) in :mod:`reference.mpc`).
+    Entry ``r`` equals ``_signed_distance(p[r:r+1], rects[r:r+1], "rectangles", ...)`` (same tie rule); one
+    rectangle per point instead of all of them (the rows of Eq. (23) in :mod:`reference.mpc`).
     """
-    lo, hi = rects[:, :2], rects[:, 2:]
-    diff = p - np.clip(p, lo, hi)
-    outside = np.sqrt(np.einsum("mk,mk->m", diff, diff))
-    depths = np.stack([p[:, 0] - lo[:, 0], hi[:, 0] - p[:, 0], p[:, 1] - lo[:, 1], hi[:, 1] - p[:, 1]], axis=1)
+    x, y = p[..., 0], p[..., 1]
+    x0, y0, x1, y1 = rects[..., 0], rects[..., 1], rects[..., 2], rects[..., 3]
+    dx = x - np.clip(x, x0, x1)
+    dy = y - np.clip(y, y0, y1)
+    outside = np.sqrt(dx * dx + dy * dy)
+    depths = np.stack(np.broadcast_arrays(x - x0, x1 - x, y - y0, y1 - y), axis=-1)
     is_out = outside > 0
-    dist = np.where(is_out, outside, -depths.min(axis=1))
+    dist = np.where(is_out, outside, -depths.min(axis=-1))
     if not want_grad:
         return dist
-    g_out = diff / np.where(is_out, outside, 1.0)[:, None]
-    grad = np.where(is_out[:, None], g_out, _EDGE_NORMALS[depths.argmin(axis=1)])
+    o = np.where(is_out, outside, 1.0)
+    g_out = np.stack([dx / o, dy / o], axis=-1)
+    grad = np.where(is_out[..., None], g_out, _EDGE_NORMALS[depths.argmin(axis=-1)])
     return dist, grad
 
 

@@ -67,7 +67,7 @@ from scipy.linalg.lapack import dtbtrs
 from scipy.optimize import minimize
 
 from .conditions import mu_lower_bound, max_sampling_interval, max_delay
-from .constraints import _rect_distance_rows, _signed_distance, obstacle_gamma_terms, pair_gamma_terms
+from .constraints import _rect_distance_rows, obstacle_gamma_terms, pair_gamma_terms
 from .error_dynamics import gains_from_matrix, zoh_discretize
 from .exceptions import ConditionError, ParameterError, ScenarioError, SolverError
 from .simulation import ControlOutput
@@ -499,6 +499,7 @@ class MPCProblem:
         self.sel_pair = None  # (tick, pair) rows kept
         self.sel_obs = None  # (tick, robot, obstacle) rows kept
         self._cons = None  # selected constraint values at the cached x
+        self._mask_i, self._mask_k = np.nonzero(np.asarray(self.obs_mask, bool).reshape(self.pred.n, -1))
 
     # -- evaluation, cached by x ------------------------------------------------------
     def evaluate(self, x, sens=True):
@@ -583,10 +584,12 @@ class MPCProblem:
         q = self.qd + self._E
         rects = np.asarray(self.obstacles, float)
         if full:
-            # signed distance to each rectangle (constraints.obstacle_distance without re-validating each call);
-            # robot-obstacle pairs outside obs_mask do not constrain (large value)
-            d = _signed_distance(q[1:], rects, "rectangles", False) - self.rc2  # (H, N, n)
-            return np.where(self.obs_mask[None], d, 1e9)
+            # signed distance of each robot to each rectangle it is held to (obs_mask); the other
+            # robot-obstacle pairs do not constrain (large value)
+            d = np.full((self.pred.H, self.pred.n, len(rects)), 1e9)
+            if self._mask_i.size:
+                d[:, self._mask_i, self._mask_k] = _rect_distance_rows(q[1:, self._mask_i], rects[self._mask_k], False) - self.rc2
+            return d
         t = self.sel_obs[:, 0] + 1
         i, k = self.sel_obs[:, 1], self.sel_obs[:, 2]
         pts = q[t, i]  # (c, 2)

@@ -118,8 +118,8 @@ def test_rowwise_rectangle_distance_is_the_all_pairs_one_picked(pts, rects, data
     pick = np.array(data.draw(st.lists(st.integers(0, len(rects) - 1), min_size=6, max_size=6)))
     d, g = _rect_distance_rows(pts, np.asarray(rects, float)[pick], True)
     rows = np.arange(6)
-    np.testing.assert_array_equal(d, obstacle_distance(pts, rects)[rows, pick])
-    np.testing.assert_array_equal(g, obstacle_distance_gradient(pts, rects)[rows, pick])
+    np.testing.assert_allclose(d, obstacle_distance(pts, rects)[rows, pick], rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(g, obstacle_distance_gradient(pts, rects)[rows, pick], rtol=1e-15, atol=1e-15)
     np.testing.assert_array_equal(_rect_distance_rows(pts, np.asarray(rects, float)[pick], False), d)
 
 
