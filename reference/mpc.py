@@ -35,7 +35,8 @@ couplings are only kept for pairs that can interact within the horizon.
   cost + ``rho * delta * sum_n ||K_{b(n)}||_F^2`` (``rho = 0`` in the paper);
 * pair and obstacle constraints of Eqs. (23)-(24) at every predicted tick,
   with a safety margin; only those that can come near activity enter the
-  problem, and the full set is re-checked on the answer;
+  problem, thinned to every ``thin``-th tick plus the local minima in time,
+  and the full set is re-checked on the answer;
 * terminal constraint of Eq. (25) on the Euclidean norm of the stacked
   error over the terminal window (the reading under which Lemma 1 holds).
 

@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 import reference.mpc as mpc_mod
 from reference import ConditionError, ScenarioError
 from reference.error_dynamics import predict, zoh_discretize
-from reference.mpc import MPCController, MPCProblem, MPCSettings, Predictor, settings_for
+from reference.mpc import MPCController, MPCProblem, MPCSettings, Predictor, _thin, settings_for
 from reference.scenario import load_scenario, scenario_from_dict
 from reference.simulation import simulate
 
@@ -109,6 +110,30 @@ def test_violation_rechecks_the_full_set_not_only_the_selected_constraints():
     assert v == pytest.approx(max(0.0, -full.min()), abs=1e-12)
 
 
+@given(
+    arrays(float, st.tuples(st.integers(1, 40), st.integers(1, 3)), elements=st.floats(-0.2, 0.3)),
+    st.integers(1, 5),
+)
+def test_thinned_selection_keeps_every_stride_tick_and_each_local_minimum(vals, stride):
+    """Of the rows below ``prune``, the thinned selection keeps tick % stride == 0 and the local minima in time."""
+    prune = 0.08
+    rows = {tuple(r) for r in _thin(vals, prune, stride).tolist()}
+    below = {tuple(r) for r in np.argwhere(vals < prune).tolist()}
+    assert rows <= below
+    for t, c in below:
+        lo = t == 0 or vals[t, c] <= vals[t - 1, c]
+        hi = t == len(vals) - 1 or vals[t, c] <= vals[t + 1, c]
+        if t % stride == 0 or (lo and hi):
+            assert (t, c) in rows
+    # the smallest value of every column below prune is always kept (a global minimum is a local one)
+    for c in range(vals.shape[1]):
+        t = int(np.argmin(vals[:, c]))
+        if vals[t, c] < prune:
+            assert (t, c) in rows
+    if stride == 1:
+        assert rows == below
+
+
 def test_settings_defaults_and_file_overrides():
     sc = load_scenario(PAPER)
     p = settings_for("paper", {}, sc.controller)
@@ -129,6 +154,8 @@ def test_settings_defaults_and_file_overrides():
         ({"setting": "fast"}, ["mpc.setting", "'paper' or 'corrected'", "fast"]),
         ({"terminal": "soft"}, ["mpc.terminal", "soft"]),
         ({"maxiter": 0}, ["mpc.maxiter", ">= 1"]),
+        ({"thin": 0}, ["mpc.thin", ">= 1"]),
+        ({"thin": 2.5}, ["mpc.thin", "integer"]),
     ],
 )
 def test_bad_mpc_table_is_refused_with_the_key(table, words):
