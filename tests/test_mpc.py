@@ -9,27 +9,31 @@ from hypothesis.extra.numpy import arrays
 import reference.mpc as mpc_mod
 from reference import ConditionError, ScenarioError
 from reference.error_dynamics import predict, zoh_discretize
-from reference.mpc import MPCController, MPCProblem, MPCSettings, Predictor, _thin, settings_for
+from reference.mpc import BANDED_MAX_ROBOTS, MPCController, MPCProblem, MPCSettings, Predictor, _thin, settings_for
 from reference.scenario import load_scenario, scenario_from_dict
 from reference.simulation import simulate
 
 PAPER = "validation/scenarios/paper.toml"
 
 
-def _predictor(n, H, L, tau_act, mm, coupled=True, lam=-10.0, delta=0.01):
+def _predictor(n, H, L, tau_act, mm, coupled=True, lam=-10.0, delta=0.01, method=None):
     model = zoh_discretize(lam, delta, tau_act, n)
     bt = np.arange(H) // L
     nb = bt.max() + 1
     params = [(b, i, j) for b in range(nb) for i in range(n) for j in range(n) if coupled or i == j]
-    return Predictor(model, mm, H, bt, params), model, bt
+    return Predictor(model, mm, H, bt, params, method=method), model, bt
 
 
+METHODS = ["banded", "chunked"]
+
+
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("tau_act, mm, lam", [(0.025, 3, -10.0), (0.0, 0, -10.0), (0.02, 2, -4.0), (0.037, 1, np.array([-10.0, -5.0, -12.0]))])
-def test_remark1_predictor_equals_reference_recursion(tau_act, mm, lam):
-    """The vectorized predictor is the recursion of error_dynamics.predict (an identity, to rounding)."""
+def test_remark1_predictor_equals_reference_recursion(tau_act, mm, lam, method):
+    """Both predictor methods are the recursion of error_dynamics.predict (an identity, to rounding)."""
     rng = np.random.default_rng(1)
     n, H = 3, 37
-    pr, model, bt = _predictor(n, H, 7, tau_act, mm, lam=lam)
+    pr, model, bt = _predictor(n, H, 7, tau_act, mm, lam=lam, method=method)
     theta = rng.normal(scale=5.0, size=pr.P)
     E_hist = rng.normal(size=(mm + 1, n, 2))
     u_hist = rng.normal(size=(model.m + 1, n, 2))
@@ -39,12 +43,32 @@ def test_remark1_predictor_equals_reference_recursion(tau_act, mm, lam):
     np.testing.assert_allclose(U, u_ref, atol=1e-12)
 
 
-@given(st.integers(0, 10_000))
+def test_remark1_the_two_predictor_methods_agree_with_zero_gain_ticks_and_unordered_parameters():
+    """Banded and chunked give the same E and dE/dtheta (N = 9, blocks with -1 = zero gains, shuffled params)."""
+    rng = np.random.default_rng(4)
+    n, H, mm = 9, 45, 2
+    model = zoh_discretize(np.linspace(-12.0, -6.0, n), 0.01, 0.031, n)
+    bt = np.r_[np.full(4, -1), np.arange(H - 4) // 11]
+    params = [(b, i, j) for b in range(bt.max() + 1) for i in range(n) for j in range(n) if i == j or abs(i - j) == 1]
+    params = [params[k] for k in rng.permutation(len(params))]
+    theta = rng.normal(scale=5.0, size=len(params))
+    E_hist = rng.normal(size=(mm + 1, n, 2))
+    u_hist = rng.normal(size=(model.m + 1, n, 2))
+    out = [Predictor(model, mm, H, bt, params, method=m).run(theta, E_hist, u_hist) for m in METHODS]
+    for a, b in zip(*out):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    E_ref, _ = predict(model, E_hist, Predictor(model, mm, H, bt, params).gains(theta)[np.maximum(bt, 0)] * (bt >= 0)[:, None, None], u_hist, m_meas=mm)
+    np.testing.assert_allclose(out[0][0], E_ref, atol=1e-12)
+    assert Predictor(model, mm, H, bt, params).method == ("banded" if n <= BANDED_MAX_ROBOTS else "chunked")
+
+
+@pytest.mark.parametrize("method", METHODS)
+@given(seed=st.integers(0, 10_000))
 @settings(max_examples=15)
-def test_remark1_sensitivities_match_finite_differences(seed):
+def test_remark1_sensitivities_match_finite_differences(seed, method):
     rng = np.random.default_rng(seed)
     n, H = 3, 30
-    pr, model, _ = _predictor(n, H, 9, 0.025, 3)
+    pr, model, _ = _predictor(n, H, 9, 0.025, 3, method=method)
     theta = rng.normal(scale=5.0, size=pr.P)
     E_hist = rng.normal(size=(4, n, 2))
     u_hist = rng.normal(size=(model.m + 1, n, 2))
