@@ -317,6 +317,8 @@ class Predictor:
             method = "banded" if n <= BANDED_MAX_ROBOTS else "chunked"
         if method not in ("banded", "chunked"):
             raise ParameterError(f"method: expected 'banded' or 'chunked', got {method!r}")
+        if H < 1:
+            raise ParameterError(f"steps: expected a horizon of at least 1 tick, got {H}")
         self.method = method
         if method == "banded":
             self._init_banded()
@@ -538,20 +540,24 @@ class Predictor:
 BANDED_MAX_ROBOTS = 7
 
 
-def _thin(vals, prune, stride):
-    """Rows ``vals < prune``, keeping every ``stride``-th tick and each local minimum in time (Eqs. (23)-(24)).
+def _thin(vals, prune, stride, start=0):
+    """Rows ``vals < prune`` from tick index ``start`` on, keeping every ``stride``-th one and each local minimum in time.
 
-    ``vals`` has the tick on its first axis; a local minimum is no larger than its neighbours in time
-    (the first and last tick count their missing neighbour as larger).
+    ``vals`` has the tick on its first axis; a local minimum is no larger than its neighbours in time, and the
+    first kept index (``start``) and the last count their missing neighbour as larger, so the first row that can
+    change is kept when the value rises from there (Eqs. (23)-(24)).  NaN counts as near (kept).
     """
-    near = vals < prune
+    v = vals[start:]
+    near = ~(v >= prune)
     if stride <= 1:
-        return np.argwhere(near)
-    t = np.arange(len(vals)).reshape((-1,) + (1,) * (vals.ndim - 1))
-    prev = np.concatenate([np.full_like(vals[:1], np.inf), vals[:-1]])
-    nxt = np.concatenate([vals[1:], np.full_like(vals[:1], np.inf)])
-    keep = near & ((t % stride == 0) | ((vals <= prev) & (vals <= nxt)))
-    return np.argwhere(keep)
+        rows = np.argwhere(near)
+    else:
+        t = np.arange(start, len(vals)).reshape((-1,) + (1,) * (vals.ndim - 1))
+        prev = np.concatenate([np.full_like(v[:1], np.inf), v[:-1]])
+        nxt = np.concatenate([v[1:], np.full_like(v[:1], np.inf)])
+        rows = np.argwhere(near & ((t % stride == 0) | ~((v > prev) | (v > nxt))))
+    rows[:, 0] += start
+    return rows
 
 
 def _tb_solve(ab, b):
@@ -654,8 +660,9 @@ class MPCProblem:
         """Choose the constraints that enter the problem: near activity at ``x`` (Eqs. (23)-(24))."""
         self.evaluate(x, sens=False)
         pv, ov = self._pair_vals(full=True), self._obs_vals(full=True)
-        self.sel_pair = self._changeable(_thin(pv, prune, self.thin)) if pv.size else np.zeros((0, 2), int)
-        self.sel_obs = self._changeable(_thin(ov, prune, self.thin)) if ov.size else np.zeros((0, 3), int)
+        m = self.pred.m
+        self.sel_pair = _thin(pv, prune, self.thin, m) if pv.size else np.zeros((0, 2), int)
+        self.sel_obs = _thin(ov, prune, self.thin, m) if ov.size else np.zeros((0, 3), int)
         self._cons = None
 
     def _changeable(self, rows):
@@ -680,7 +687,7 @@ class MPCProblem:
             new = self._changeable(np.argwhere(vals < 0.0))
             known = {tuple(r) for r in have.tolist()}
             if any(tuple(r) not in known for r in new.tolist()):
-                setattr(self, name, np.unique(np.vstack([have, new, self._changeable(_thin(vals, prune, self.thin))]), axis=0))
+                setattr(self, name, np.unique(np.vstack([have, new, _thin(vals, prune, self.thin, self.pred.m)]), axis=0))
                 added = True
         if added:
             self._cons = None
@@ -762,6 +769,8 @@ class MPCProblem:
         tv = self._term_vals()
         if tv.size:
             v = max(v, float(-tv.min()))
+        if not (np.isfinite(v) and np.all(np.isfinite(self._E))):
+            return np.inf  # a non-finite prediction is never feasible
         return max(v, 0.0)
 
     def objective_value(self, x):

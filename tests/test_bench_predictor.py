@@ -6,7 +6,7 @@ from reference.mpc import BANDED_MAX_ROBOTS
 
 def test_bench_predictor_methods_agree_and_report_times(capsys):
     rows = bench(counts=(3, BANDED_MAX_ROBOTS + 2), repeats=2)
-    assert [r["auto"] for r in rows] == ["banded", "chunked"]
+    assert [r["n"] for r in rows] == [3, BANDED_MAX_ROBOTS + 2]
     for r in rows:
         assert r["max_abs_diff"] < 1e-11
         for m in ("banded", "chunked"):

@@ -121,6 +121,11 @@ def test_rowwise_rectangle_distance_is_the_all_pairs_one_picked(pts, rects, data
     np.testing.assert_allclose(d, obstacle_distance(pts, rects)[rows, pick], rtol=1e-15, atol=1e-15)
     np.testing.assert_allclose(g, obstacle_distance_gradient(pts, rects)[rows, pick], rtol=1e-15, atol=1e-15)
     np.testing.assert_array_equal(_rect_distance_rows(pts, np.asarray(rects, float)[pick], False), d)
+    # broadcast form used for the full re-check: points (T, M, 2) against rectangles (M, 4)
+    many = np.stack([pts, pts[::-1] * 0.5])
+    db = _rect_distance_rows(many, np.asarray(rects, float)[pick], False)
+    for k in range(2):
+        np.testing.assert_allclose(db[k], _rect_distance_rows(many[k], np.asarray(rects, float)[pick], False), rtol=0, atol=0)
 
 
 def central_fd(f, x, h=1e-6):

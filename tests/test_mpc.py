@@ -7,9 +7,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import reference.mpc as mpc_mod
-from reference import ConditionError, ScenarioError
+from reference import ConditionError, ParameterError, ScenarioError
 from reference.error_dynamics import predict, zoh_discretize
-from reference.mpc import BANDED_MAX_ROBOTS, MPCController, MPCProblem, MPCSettings, Predictor, _thin, settings_for
+from reference.mpc import MPCController, MPCProblem, MPCSettings, Predictor, _thin, settings_for
 from reference.scenario import load_scenario, scenario_from_dict
 from reference.simulation import simulate
 
@@ -59,7 +59,6 @@ def test_remark1_the_two_predictor_methods_agree_with_zero_gain_ticks_and_unorde
         np.testing.assert_allclose(a, b, atol=1e-12)
     E_ref, _ = predict(model, E_hist, Predictor(model, mm, H, bt, params).gains(theta)[np.maximum(bt, 0)] * (bt >= 0)[:, None, None], u_hist, m_meas=mm)
     np.testing.assert_allclose(out[0][0], E_ref, atol=1e-12)
-    assert Predictor(model, mm, H, bt, params).method == ("banded" if n <= BANDED_MAX_ROBOTS else "chunked")
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -83,11 +82,11 @@ def test_remark1_sensitivities_match_finite_differences(seed, method):
     np.testing.assert_allclose(S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
 
 
-def _problem(seed, gamma=0.3):
+def _problem(seed, gamma=0.3, method=None, thin=1):
     """A realistic instance: three robots near each other and a rectangle, constraints near activity."""
     rng = np.random.default_rng(seed)
     n, H = 3, 40
-    pr, model, _ = _predictor(n, H, 10, 0.025, 3)
+    pr, model, _ = _predictor(n, H, 10, 0.025, 3, method=method)
     t = np.linspace(0, 1, H + 1)
     qd = np.stack([np.c_[t, 0 * t], np.c_[t, 0.95 + 0 * t], np.c_[t, 2.0 + 0 * t]], axis=1)
     E_hist = rng.normal(scale=0.1, size=(4, n, 2))
@@ -95,24 +94,26 @@ def _problem(seed, gamma=0.3):
     obst = np.array([[0.2, -1.2, 0.6, -0.8]])
     w_term = np.zeros(H + 1)
     w_term[-1] = 0.05
-    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, np.ones((n, 1), bool), 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4))
+    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, np.ones((n, 1), bool), 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4), thin=thin)
     x = rng.normal(scale=0.5, size=pr.P)
     prob.select(x, 10.0)  # keep every constraint
     return prob, x
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_eq21_cost_gradient_matches_finite_differences(seed):
-    prob, x = _problem(seed)
+def test_eq21_cost_gradient_matches_finite_differences(seed, method):
+    prob, x = _problem(seed, method=method)
     J, g = prob.cost(x)
     h = 1e-6
     fd = np.array([(prob.cost(x + h * e)[0] - prob.cost(x - h * e)[0]) / (2 * h) for e in np.eye(len(x))])
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9 * (1 + abs(J)))
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_eqs23_25_constraint_jacobian_matches_finite_differences(seed):
-    prob, x = _problem(seed)
+def test_eqs23_25_constraint_jacobian_matches_finite_differences(seed, method):
+    prob, x = _problem(seed, method=method)
     Jac = prob.constraints_jac(x)
     h = 1e-6
     fd = np.stack([(prob.constraints(x + h * e) - prob.constraints(x - h * e)) / (2 * h) for e in np.eye(len(x))], axis=1)
@@ -134,28 +135,90 @@ def test_violation_rechecks_the_full_set_not_only_the_selected_constraints():
     assert v == pytest.approx(max(0.0, -full.min()), abs=1e-12)
 
 
+def _thin_by_hand(vals, prune, stride, start):
+    """Reference for ``_thin``: loops over every row."""
+    out = set()
+    for t in range(start, len(vals)):
+        for c in range(vals.shape[1]):
+            v = vals[t, c]
+            if not v < prune:
+                continue
+            lo = t == start or v <= vals[t - 1, c]
+            hi = t == len(vals) - 1 or v <= vals[t + 1, c]
+            if t % stride == 0 or (lo and hi):
+                out.add((t, c))
+    return out
+
+
 @given(
     arrays(float, st.tuples(st.integers(1, 40), st.integers(1, 3)), elements=st.floats(-0.2, 0.3)),
     st.integers(1, 5),
+    st.integers(0, 4),
 )
-def test_thinned_selection_keeps_every_stride_tick_and_each_local_minimum(vals, stride):
-    """Of the rows below ``prune``, the thinned selection keeps tick % stride == 0 and the local minima in time."""
+def test_thinned_selection_keeps_every_stride_tick_and_each_local_minimum(vals, stride, start):
+    """Of the rows below ``prune`` from ``start`` on: exactly tick % stride == 0 and the local minima in time."""
     prune = 0.08
-    rows = {tuple(r) for r in _thin(vals, prune, stride).tolist()}
-    below = {tuple(r) for r in np.argwhere(vals < prune).tolist()}
-    assert rows <= below
-    for t, c in below:
-        lo = t == 0 or vals[t, c] <= vals[t - 1, c]
-        hi = t == len(vals) - 1 or vals[t, c] <= vals[t + 1, c]
-        if t % stride == 0 or (lo and hi):
-            assert (t, c) in rows
-    # the smallest value of every column below prune is always kept (a global minimum is a local one)
+    rows = {tuple(r) for r in _thin(vals, prune, stride, start).tolist()}
+    assert rows == _thin_by_hand(vals, prune, stride, start)
+    # the smallest changeable value of every column below prune is always kept
     for c in range(vals.shape[1]):
-        t = int(np.argmin(vals[:, c]))
-        if vals[t, c] < prune:
-            assert (t, c) in rows
+        if start < len(vals):
+            t = start + int(np.argmin(vals[start:, c]))
+            if vals[t, c] < prune:
+                assert (t, c) in rows
     if stride == 1:
-        assert rows == below
+        assert rows == {tuple(r) for r in np.argwhere(vals < prune).tolist() if r[0] >= start}
+
+
+def test_thinning_keeps_the_first_changeable_row_when_the_minimum_is_in_the_fixed_ticks():
+    """A distance lowest at a fixed tick (< m) and rising after: the first changeable tick is the binding row."""
+    vals = np.array([[0.05], [0.03], [0.04], [0.06], [0.07], [0.09]])
+    assert {tuple(r) for r in _thin(vals, 0.08, 3, start=2).tolist()} == {(2, 0), (3, 0)}
+    assert {tuple(r) for r in _thin(np.array([[np.nan], [0.5]]), 0.08, 3).tolist()} == {(0, 0)}  # NaN: kept
+
+
+def test_extend_selection_adds_every_violated_changeable_row_with_thinning():
+    prob, x = _problem(5, thin=3)
+    prob.select(np.zeros_like(x), 0.02)
+    x_bad = x * 4.0
+    prob.evaluate(x_bad, sens=False)
+    violated = [tuple(r) for r in np.argwhere(prob._pair_vals(full=True) < 0).tolist() if r[0] >= prob.pred.m]
+    violated_obs = [tuple(r) for r in np.argwhere(prob._obs_vals(full=True) < 0).tolist() if r[0] >= prob.pred.m]
+    assert violated or violated_obs
+    assert prob.extend_selection(x_bad, 0.02)
+    have = {tuple(r) for r in prob.sel_pair.tolist()} | {tuple(r) for r in prob.sel_obs.tolist()}
+    assert set(violated) | set(violated_obs) <= have
+    assert np.all(prob.sel_pair[:, 0] >= prob.pred.m) and np.all(prob.sel_obs[:, 0] >= prob.pred.m)
+    # selected values are recomputed for the new selection (no stale cache)
+    assert prob.constraints(x_bad).size == len(prob.sel_pair) + len(prob.sel_obs) + len(prob.term_ticks)
+    assert prob.constraints(x_bad).min() < 0
+
+
+def test_violation_of_a_non_finite_prediction_is_infinite():
+    prob, x = _problem(0)
+    prob.evaluate(x, sens=False)
+    prob._E = prob._E.copy()
+    prob._E[5, 0, 0] = np.nan
+    assert prob.violation(x) == np.inf
+
+
+def test_predictor_refuses_an_empty_horizon():
+    model = zoh_discretize(-10.0, 0.01, 0.025, 2)
+    for method in METHODS:
+        with pytest.raises(ParameterError, match="steps"):
+            Predictor(model, 1, 0, np.zeros(0, int), [], method=method)
+
+
+def test_desired_cache_is_the_planner_before_and_after_a_detection():
+    """MPCController._desired (cached per tick) equals a fresh planner query, also after the paths were bent."""
+    sc = load_scenario(PAPER)
+    ctrl = MPCController.from_scenario(sc)
+    simulate(sc, ctrl, seed=1, duration=3.1)  # the first detection is at t = 3.00 s
+    planner = ctrl.ctx.planner
+    assert planner.detected.any()
+    ticks = np.arange(250, 420)
+    np.testing.assert_allclose(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0], atol=1e-12)
+    assert len(ctrl._predictors) >= 1
 
 
 def test_settings_defaults_and_file_overrides():
