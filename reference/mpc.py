@@ -139,7 +139,8 @@ class MPCSettings:
         Constraints whose predicted value exceeds this [m] at the warm start are left out (re-checked after).
     thin : int
         Of the constraints kept, only every ``thin``-th tick and the local minima in time of each pair
-        (robot-obstacle) distance enter SLSQP's problem (re-checked after; a violated row is added).
+        (robot-obstacle) distance enter SLSQP's first solve of a tick; the answer is re-checked on the full
+        set, and a repeated solve gets every near-active row.
     couple : float
         Pairs whose desired distance stays above ``Rc1 + couple`` [m] over the horizon get no coupling gains.
     feas_tol : float
@@ -676,7 +677,9 @@ class MPCProblem:
     def extend_selection(self, x, prune):
         """Add the constraints violated at ``x`` that were left out; True if any was added (Eqs. (23)-(24)).
 
-        With them, the rows that :meth:`select` would choose at ``x`` (near activity, thinned) are added too.
+        With them, every changeable row within ``prune`` of activity at ``x`` is added, not thinned: a solve that
+        ended infeasible is repeated on the full near-active set (on the MuJoCo plant of Fig. 5, extending with
+        thinned rows left twice as many ticks infeasible).
         """
         self.evaluate(x, sens=False)
         added = False
@@ -687,7 +690,7 @@ class MPCProblem:
             new = self._changeable(np.argwhere(vals < 0.0))
             known = {tuple(r) for r in have.tolist()}
             if any(tuple(r) not in known for r in new.tolist()):
-                setattr(self, name, np.unique(np.vstack([have, new, _thin(vals, prune, self.thin, self.pred.m)]), axis=0))
+                setattr(self, name, np.unique(np.vstack([have, new, _thin(vals, prune, 1, self.pred.m)]), axis=0))
                 added = True
         if added:
             self._cons = None
