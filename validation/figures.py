@@ -211,6 +211,12 @@ def main(out_dir="figures", quick=False):
         result["fig5"] = fig5.main(out_dir=out, quick=quick)
         print(fig5.report(result["fig5"]))
         print(f"[fig5: {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
+        # how robust that physics result is to the MPC's margin (paper_notes.md, "Fig. 5 run")
+        from . import fig5_sweep
+
+        t0 = time.perf_counter()
+        result["fig5_sweep"] = fig5_sweep.main(out_dir=out, quick=quick)
+        print(f"[fig5_sweep: {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
     # What each change of the corrected MPC setting buys (paper_notes.md, section 6).
     from . import mpc_ablation
 
