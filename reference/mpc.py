@@ -140,7 +140,7 @@ class MPCSettings:
     thin : int
         Of the constraints kept, only every ``thin``-th tick and the local minima in time of each pair
         (robot-obstacle) distance enter SLSQP's first solve of a tick; the answer is re-checked on the full
-        set, and a repeated solve gets every near-active row.
+        set, and a repeated solve gets every near-active row of each distance with a violated row.
     couple : float
         Pairs whose desired distance stays above ``Rc1 + couple`` [m] over the horizon get no coupling gains.
     feas_tol : float
