@@ -140,7 +140,7 @@ class MPCSettings:
     thin : int
         Of the constraints kept, only every ``thin``-th tick and the local minima in time of each pair
         (robot-obstacle) distance enter SLSQP's first solve of a tick; the answer is re-checked on the full
-        set, and a repeated solve gets every near-active row of each distance with a violated row.
+        set, and a repeated solve gets every near-active row.
     couple : float
         Pairs whose desired distance stays above ``Rc1 + couple`` [m] over the horizon get no coupling gains.
     feas_tol : float
@@ -677,27 +677,21 @@ class MPCProblem:
     def extend_selection(self, x, prune):
         """Add the constraints violated at ``x`` that were left out; True if any was added (Eqs. (23)-(24)).
 
-        For each pair (robot-obstacle pair) with such a row, every changeable row of it within ``prune`` of
-        activity at ``x`` is added, not thinned: the solve is repeated with that distance at full resolution
-        (on the MuJoCo plant of Fig. 5, extending with thinned rows left twice as many ticks infeasible), and
-        the other distances stay thinned.
+        With them, every changeable row within ``prune`` of activity at ``x`` is added, not thinned: a solve that
+        ended infeasible is repeated on the full near-active set.  On the MuJoCo plant of Fig. 5, extending with
+        thinned rows left twice as many ticks infeasible, and extending only the distances that had a violated
+        row once lost the conflict (``validation.fig5_sweep``, ``paper_notes.md``).
         """
         self.evaluate(x, sens=False)
         added = False
-        m = self.pred.m
         for name, vals in (("sel_pair", self._pair_vals(full=True)), ("sel_obs", self._obs_vals(full=True))):
             if not vals.size:
                 continue
             have = getattr(self, name)
+            new = self._changeable(np.argwhere(vals < 0.0))
             known = {tuple(r) for r in have.tolist()}
-            new = [r for r in self._changeable(np.argwhere(vals < 0.0)).tolist() if tuple(r) not in known]
-            if new:
-                groups = np.zeros(vals.shape[1:], bool)  # the distances (pair, or robot-obstacle) with a new row
-                groups[tuple(np.asarray(new)[:, 1:].T)] = True
-                near = ~(vals[m:] >= prune) & groups[None]
-                full = np.argwhere(near)
-                full[:, 0] += m
-                setattr(self, name, np.unique(np.vstack([have, np.asarray(new).reshape(-1, vals.ndim), full]), axis=0))
+            if any(tuple(r) not in known for r in new.tolist()):
+                setattr(self, name, np.unique(np.vstack([have, new, _thin(vals, prune, 1, self.pred.m)]), axis=0))
                 added = True
         if added:
             self._cons = None
