@@ -139,31 +139,16 @@ def _signed_distance(p, obs, kind, want_grad):
         with np.errstate(invalid="ignore", divide="ignore"):
             grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
         return dist, grad
-    lo, hi = obs[:, :2], obs[:, 2:]
-    nearest = np.clip(p, lo, hi)
-    diff = p - nearest
-    outside = np.linalg.norm(diff, axis=-1)
-    # Depth below each edge x - xmin, xmax - x, y - ymin, ymax - y (all >= 0 inside).
-    depths = np.stack(
-        [p[..., 0] - obs[:, 0], obs[:, 2] - p[..., 0], p[..., 1] - obs[:, 1], obs[:, 3] - p[..., 1]], axis=-1
-    )
-    depth = depths.min(axis=-1)
-    is_out = outside > 0
-    dist = np.where(is_out, outside, -depth)
-    if not want_grad:
-        return dist
-    with np.errstate(invalid="ignore", divide="ignore"):
-        g_out = np.where(is_out[..., None], diff / np.where(is_out, outside, 1.0)[..., None], 0.0)
-    g_in = _EDGE_NORMALS[depths.argmin(axis=-1)]
-    grad = np.where(is_out[..., None], g_out, g_in)
-    return dist, grad
+    return _rect_distance_rows(p, obs, want_grad)  # (..., M, 1, 2) against (n, 4): broadcast to (..., M, n)
 
 
 def _rect_distance_rows(p, rects, want_grad):
-    """Signed distance (and gradient) of each point ``p`` (..., 2) to its own rectangle ``rects`` (..., 4).
+    """Signed distance (and gradient) of points ``p`` (..., 2) to rectangles ``rects`` (..., 4), broadcast.
 
-    Entry ``r`` equals ``_signed_distance(p[r:r+1], rects[r:r+1], "rectangles", ...)`` (same tie rule); one
-    rectangle per point instead of all of them (the rows of Eq. (23) in :mod:`reference.mpc`).
+    Outside: the distance to the nearest point of the rectangle; inside: minus the distance to the nearest
+    edge, whose outward normal is the gradient (first of ``xmin, xmax, ymin, ymax`` on a tie).  One
+    rectangle per point (the selected rows of Eq. (23) in :mod:`reference.mpc`) or, broadcast, every point
+    against every rectangle (:func:`_signed_distance`, Eqs. (6), (19)).
     """
     x, y = p[..., 0], p[..., 1]
     x0, y0, x1, y1 = rects[..., 0], rects[..., 1], rects[..., 2], rects[..., 3]

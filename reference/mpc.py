@@ -379,8 +379,7 @@ class Predictor:
             For :meth:`sensitivities`.
         """
         if self.method == "chunked":
-            Efull, _ = self._chunked(theta, E_hist, u_hist, False)
-            Kt = self._gains_per_tick(theta)
+            Efull, _, Kt = self._chunked(theta, E_hist, u_hist, False)
             return Efull[self.mm :], Kt @ Efull[: self.H], (theta, E_hist, u_hist)
         return self._banded_errors(theta, E_hist, u_hist)
 
@@ -481,7 +480,7 @@ class Predictor:
             self.prefix = np.full(H, P)
 
     def _chunked(self, theta, E_hist, u_hist, sens):
-        """Errors from tick ``-m_meas`` on (mm + H + 1, N, 2) and sensitivities from tick 0 on (or None)."""
+        """Errors from tick ``-m_meas`` on (mm + H + 1, N, 2), sensitivities from tick 0 on (or None), gains per tick."""
         n, H, C = self.n, self.H, self.C
         mm, m = self.mm, self.m
         P = self.P if sens else 0
@@ -532,7 +531,7 @@ class Predictor:
                 W = G0 * V[lo : lo + c, :, :, :w] + G1 * V[lo - 1 : lo - 1 + c, :, :, :w]
                 Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = self.powA[:c, :, None, None] * base[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], W)
             e_done = e_hi
-        return Z[:, :, :, 0], (Z[e0:, :, :, 1:] if sens else None)
+        return Z[:, :, :, 0], (Z[e0:, :, :, 1:] if sens else None), Kt
 
 
 #: Up to this many robots :class:`Predictor` uses the banded solve, above it the chunked recursion
@@ -634,6 +633,8 @@ class MPCProblem:
         self.sel_pair = None  # (tick, pair) rows kept
         self.sel_obs = None  # (tick, robot, obstacle) rows kept
         self._cons = None  # selected constraint values at the cached x
+        self._viol = None  # full-set violation at the cached x
+        self._rects = np.asarray(self.obstacles, float).reshape(-1, 4)
         self._mask_i, self._mask_k = np.nonzero(np.asarray(self.obs_mask, bool).reshape(self.pred.n, -1))
 
     # -- evaluation, cached by x ------------------------------------------------------
@@ -643,7 +644,7 @@ class MPCProblem:
         if self._key != key:
             self.n_eval += 1
             self._E, self._U, self._work = self.pred.errors(self.scale * x, self.E_hist, self.u_hist)
-            self._key, self._S, self._cons = key, None, None
+            self._key, self._S, self._cons, self._viol = key, None, None, None
         if sens and self._S is None:
             self._S = self.pred.sensitivities(self._work)
 
@@ -721,7 +722,7 @@ class MPCProblem:
         if not len(self.obstacles):
             return (np.zeros((0,)), np.zeros((0, self.pred.P))) if grad else np.zeros((0,))
         q = self.qd + self._E
-        rects = np.asarray(self.obstacles, float)
+        rects = self._rects
         if full:
             # signed distance of each robot to each rectangle it is held to (obs_mask); the other
             # robot-obstacle pairs do not constrain (large value)
@@ -761,21 +762,18 @@ class MPCProblem:
         return np.concatenate(parts, axis=0) * self.scale
 
     def violation(self, x):
-        """Largest violation of the FULL constraint set at ``x`` [m or m^2] (0 = feasible) (Eqs. (23)-(25))."""
+        """Largest violation of the FULL constraint set at ``x`` [m or m^2] (0 = feasible; cached) (Eqs. (23)-(25))."""
         self.evaluate(x, sens=False)
+        if self._viol is not None:
+            return self._viol
         v = 0.0
-        pv = self._pair_vals(full=True)
-        if pv.size:
-            v = max(v, float(-pv.min()))
-        ov = self._obs_vals(full=True)
-        if ov.size:
-            v = max(v, float(-ov.min()))
-        tv = self._term_vals()
-        if tv.size:
-            v = max(v, float(-tv.min()))
+        for vals in (self._pair_vals(full=True), self._obs_vals(full=True), self._term_vals()):
+            if vals.size:
+                v = max(v, float(-vals.min()))
         if not (np.isfinite(v) and np.all(np.isfinite(self._E))):
-            return np.inf  # a non-finite prediction is never feasible
-        return max(v, 0.0)
+            v = np.inf  # a non-finite prediction is never feasible
+        self._viol = max(v, 0.0)
+        return self._viol
 
     def objective_value(self, x):
         """Cost at ``x`` without the gradient, so without the sensitivities (Eq. (21))."""
@@ -1069,7 +1067,6 @@ class MPCController:
             cost=float(prob.objective_value(x)),
             n_constraints=int(len(prob.sel_pair) + len(prob.sel_obs) + (0 if prob.gamma is None else len(prob.term_ticks))),
         )
-        self.last_problem = (prob, x0, x)
         return ControlOutput(u, K0, status, el, info)
 
     def _record_sent(self, k, u, obs):
