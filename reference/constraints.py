@@ -57,6 +57,8 @@ import numpy as np
 
 from ._checks import as_array, nonnegative, positive
 from .exceptions import ParameterError, ShapeError
+from .geometry import _obstacles, _points, _signed_distance, obstacle_distance, obstacle_distance_gradient, pair_indices
+from .geometry import signed_rect_distance_rows as _rect_distance_rows
 
 __all__ = [
     "pair_indices",
@@ -75,150 +77,6 @@ __all__ = [
 
 # Outward normals of the rectangle edges x = xmin, x = xmax, y = ymin, y = ymax
 # (used for the gradient of the signed distance inside a rectangle).
-_EDGE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
-
-
-def pair_indices(n):
-    """The robot pairs ``(i, j)``, ``i < j``, of Eqs. (17), (24) and (26), in the order used everywhere.
-
-    Row ``p`` is the ``p``-th pair in lexicographic order
-    ``(0, 1), (0, 2), ..., (0, N-1), (1, 2), ...``; every function of this
-    module indexing pairs uses this order.
-
-    Parameters
-    ----------
-    n : int
-        Number of robots ``N >= 1``.
-
-    Returns
-    -------
-    pairs : ndarray of int, shape (N (N - 1) / 2, 2)
-    """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ParameterError(f"n: expected an integer number of robots >= 1, got {n!r}")
-    i, j = np.triu_indices(int(n), k=1)
-    return np.column_stack([i, j]).astype(int)
-
-
-def _obstacles(obstacles):
-    """Return ``(array, kind)`` with kind ``'points'`` for ``(n, 2)`` or ``'rectangles'`` for ``(n, 4)``."""
-    if obstacles is None:
-        return np.zeros((0, 2)), "points"
-    arr = as_array("obstacles", obstacles)
-    if arr.ndim != 2 or arr.shape[1] not in (2, 4):
-        raise ShapeError(
-            f"obstacles: expected points of shape (n, 2) or rectangles (xmin, ymin, xmax, ymax) of shape (n, 4), "
-            f"got shape {arr.shape}"
-        )
-    if arr.shape[1] == 2:
-        return arr, "points"
-    bad = (arr[:, 0] > arr[:, 2]) | (arr[:, 1] > arr[:, 3])
-    if np.any(bad):
-        k = int(np.flatnonzero(bad)[0])
-        raise ParameterError(
-            f"obstacles: expected xmin <= xmax and ymin <= ymax for every rectangle, got rectangle {k} = {arr[k].tolist()}"
-        )
-    return arr, "rectangles"
-
-
-def _points(name, points):
-    arr = as_array(name, points)
-    if arr.ndim < 1 or arr.shape[-1] != 2:
-        raise ShapeError(f"{name}: expected shape (..., 2) (points x, y), got shape {arr.shape}")
-    return arr
-
-
-def _signed_distance(p, obs, kind, want_grad):
-    """Signed distance (and gradient) of points ``p`` (..., M, 2) to obstacles: (..., M, n) [, (..., M, n, 2)]."""
-    p = p[..., :, None, :]  # (..., M, 1, 2)
-    if kind == "points":
-        diff = p - obs  # (..., M, n, 2)
-        dist = np.linalg.norm(diff, axis=-1)
-        if not want_grad:
-            return dist
-        with np.errstate(invalid="ignore", divide="ignore"):
-            grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
-        return dist, grad
-    return _rect_distance_rows(p, obs, want_grad)  # (..., M, 1, 2) against (n, 4): broadcast to (..., M, n)
-
-
-def _rect_distance_rows(p, rects, want_grad):
-    """Signed distance (and gradient) of points ``p`` (..., 2) to rectangles ``rects`` (..., 4), broadcast.
-
-    Outside: the distance to the nearest point of the rectangle; inside: minus the distance to the nearest
-    edge, whose outward normal is the gradient (first of ``xmin, xmax, ymin, ymax`` on a tie).  One
-    rectangle per point (the selected rows of Eq. (23) in :mod:`reference.mpc`) or, broadcast, every point
-    against every rectangle (:func:`_signed_distance`, Eqs. (6), (19)).
-    """
-    x, y = p[..., 0], p[..., 1]
-    x0, y0, x1, y1 = rects[..., 0], rects[..., 1], rects[..., 2], rects[..., 3]
-    dx = x - np.clip(x, x0, x1)
-    dy = y - np.clip(y, y0, y1)
-    outside = np.sqrt(dx * dx + dy * dy)
-    depths = np.stack(np.broadcast_arrays(x - x0, x1 - x, y - y0, y1 - y), axis=-1)
-    is_out = outside > 0
-    dist = np.where(is_out, outside, -depths.min(axis=-1))
-    if not want_grad:
-        return dist
-    o = np.where(is_out, outside, 1.0)
-    g_out = np.stack([dx / o, dy / o], axis=-1)
-    grad = np.where(is_out[..., None], g_out, _EDGE_NORMALS[depths.argmin(axis=-1)])
-    return dist, grad
-
-
-def obstacle_distance(points, obstacles):
-    """Signed distance from points to obstacles, the distance in Eqs. (6), (19) and (27).
-
-    Parameters
-    ----------
-    points : array_like, shape (..., M, 2)
-        Positions [m].
-    obstacles : array_like, shape (n, 2) or (n, 4), or None
-        Points ``q_ok`` or rectangles ``xmin, ymin, xmax, ymax`` [m]; ``None``
-        means no obstacle.
-
-    Returns
-    -------
-    dist : ndarray, shape (..., M, n)
-        ``||p - q_ok||`` for points; for rectangles the distance to the
-        nearest point of the rectangle outside it and minus the distance to
-        the nearest edge inside it (0 on the boundary) [m].
-    """
-    p = _points("points", points)
-    obs, kind = _obstacles(obstacles)
-    if p.ndim == 1:
-        return _signed_distance(p[None], obs, kind, False)[0]
-    return _signed_distance(p, obs, kind, False)
-
-
-def obstacle_distance_gradient(points, obstacles):
-    """Gradient of :func:`obstacle_distance` with respect to the points (Eqs. (19), (23)).
-
-    Outside an obstacle: the unit vector from its nearest point to ``p``.
-    Inside a rectangle (and on its boundary): the outward normal of the
-    nearest edge (the first in the order ``xmin, xmax, ymin, ymax`` on a tie).
-    At a point obstacle itself (distance 0) the gradient is undefined and
-    returned as zero.
-
-    Parameters
-    ----------
-    points : array_like, shape (..., M, 2)
-        Positions [m].
-    obstacles : array_like, shape (n, 2) or (n, 4), or None
-        Points or rectangles [m].
-
-    Returns
-    -------
-    grad : ndarray, shape (..., M, n, 2)
-        Unit vectors (zero only in the degenerate case above).
-    """
-    p = _points("points", points)
-    obs, kind = _obstacles(obstacles)
-    if p.ndim == 1:
-        return _signed_distance(p[None], obs, kind, True)[1][0]
-    return _signed_distance(p, obs, kind, True)[1]
-
-
 def _errors_and_desired(E, qd):
     """Return ``e, qd`` broadcast to a common shape (..., N, 2), accepting the stacked ``(2N,)`` ``E``."""
     e = as_array("E", E)

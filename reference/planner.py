@@ -88,6 +88,7 @@ import numpy as np
 
 from ._checks import as_array, nonnegative, positive
 from .exceptions import NonFiniteError, ParameterError, ShapeError, SolverError
+from .geometry import _check_points, _check_rects, _nearest, _rect_dist, nearest_point, rect_distance
 
 __all__ = [
     "ArcPath",
@@ -528,89 +529,6 @@ _PATH_METHODS = ("position", "velocity", "tangent", "normal", "normal_rate", "ki
 # ---------------------------------------------------------------------------
 # Rectangles (Eq. (6) with rectangular obstacles)
 # ---------------------------------------------------------------------------
-
-def _check_rects(name, rect):
-    r = np.asarray(rect, dtype=float)
-    if r.ndim not in (1, 2) or r.shape[-1] != 4:
-        raise ShapeError(f"{name}: expected shape (4,) or (n, 4) [xmin, ymin, xmax, ymax], got shape {r.shape}")
-    if not np.all(np.isfinite(r)):
-        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
-    bad = (r[..., 0] > r[..., 2]) | (r[..., 1] > r[..., 3])
-    if np.any(bad):
-        first = np.atleast_2d(r)[np.atleast_1d(bad)][0]
-        raise ParameterError(f"{name}: expected xmin <= xmax and ymin <= ymax, got {first.tolist()}")
-    return r
-
-
-def _check_points(name, points):
-    p = np.asarray(points, dtype=float)
-    if p.ndim < 1 or p.shape[-1] != 2:
-        raise ShapeError(f"{name}: expected shape (..., 2), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
-    return p
-
-
-def _rect_dist(p, r):
-    """Unchecked distance of points ``p (..., 2)`` to one rectangle ``r (4,)``."""
-    dx = np.maximum(np.maximum(r[0] - p[..., 0], p[..., 0] - r[2]), 0.0)
-    dy = np.maximum(np.maximum(r[1] - p[..., 1], p[..., 1] - r[3]), 0.0)
-    return np.hypot(dx, dy)
-
-
-def _nearest(p, r):
-    return np.stack([np.clip(p[..., 0], r[0], r[2]), np.clip(p[..., 1], r[1], r[3])], axis=-1)
-
-
-def rect_distance(points, rect):
-    """Exact Euclidean distance from points to an axis-aligned rectangle (Eq. (6), Section 2).
-
-    ``dist(p, R) = hypot(max(xmin - x, 0, x - xmax), max(ymin - y, 0, y - ymax))``;
-    zero inside or on ``R``.  This is the obstacle distance of Eq. (6) when the
-    obstacle is the rectangle ``R`` rather than the point ``q_ok``.
-
-    Parameters
-    ----------
-    points : array_like, shape (..., 2)
-        Points [m].
-    rect : array_like, shape (4,) or (n, 4)
-        ``[xmin, ymin, xmax, ymax]`` [m] (``xmin <= xmax``, ``ymin <= ymax``).
-
-    Returns
-    -------
-    ndarray, shape (...) for one rectangle, (..., n) for ``n`` rectangles
-        Distance [m].
-    """
-    p = _check_points("points", points)
-    r = _check_rects("rect", rect)
-    if r.ndim == 1:
-        return _rect_dist(p, r)
-    return np.stack([_rect_dist(p, rk) for rk in r], axis=-1) if len(r) else np.zeros(p.shape[:-1] + (0,))
-
-
-def nearest_point(points, rect):
-    """Nearest point of an axis-aligned rectangle to each point (Eq. (6), Section 2).
-
-    The componentwise clip of the point into ``[xmin, xmax] x [ymin, ymax]``;
-    the point itself when inside.
-
-    Parameters
-    ----------
-    points : array_like, shape (..., 2)
-        Points [m].
-    rect : array_like, shape (4,) or (n, 4)
-        Rectangle(s) ``[xmin, ymin, xmax, ymax]`` [m].
-
-    Returns
-    -------
-    ndarray, shape (..., 2) for one rectangle, (..., n, 2) for ``n`` rectangles
-    """
-    p = _check_points("points", points)
-    r = _check_rects("rect", rect)
-    if r.ndim == 1:
-        return _nearest(p, r)
-    return np.stack([_nearest(p, rk) for rk in r], axis=-2) if len(r) else np.zeros(p.shape[:-1] + (0, 2))
-
 
 def _exit_parameter(p, n, r, c):
     """Exit parameter of the rays ``p + s n`` (``p (M, 2)`` inside the zone, unit ``n``) from ``R + B(c)``.

@@ -1,0 +1,258 @@
+"""Geometry of Eqs. (5)-(6): robot pairs and distances to rectangular obstacles.
+
+Eq. (5) is the distance between two robots' offset points, Eq. (6) the distance of a robot's offset point to an
+obstacle.  The paper's obstacles are points ``q_ok``; its simulations (Section 4, Fig. 3) use rectangles, so the
+obstacle distance here is the distance to an axis-aligned rectangle ``[xmin, ymin, xmax, ymax]``:
+
+* :func:`rect_distance` -- the Euclidean distance, zero inside (what the metrics and the planner measure);
+* :func:`obstacle_distance` -- the *signed* distance, negative inside (minus the depth to the nearest edge), and
+  its gradient :func:`obstacle_distance_gradient`, which the constraints of Eqs. (19), (23) and (27) use so that a
+  predicted point inside a rectangle still has a direction out of it.  Outside a rectangle the two agree
+  (``tests/test_constraints.py``).
+
+:func:`pair_indices` fixes the one order of robot pairs ``(i, j)``, ``i < j``, used by Eqs. (17), (24), (26)
+and by the metrics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import as_array
+from .exceptions import NonFiniteError, ParameterError, ShapeError
+
+__all__ = [
+    "pair_indices",
+    "rect_distance",
+    "nearest_point",
+    "obstacle_distance",
+    "obstacle_distance_gradient",
+    "signed_rect_distance_rows",
+]
+
+_EDGE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+
+
+def pair_indices(n):
+    """The robot pairs ``(i, j)``, ``i < j``, of Eqs. (17), (24) and (26), in the order used everywhere.
+
+    Row ``p`` is the ``p``-th pair in lexicographic order
+    ``(0, 1), (0, 2), ..., (0, N-1), (1, 2), ...``; every function of this
+    module indexing pairs uses this order.
+
+    Parameters
+    ----------
+    n : int
+        Number of robots ``N >= 1``.
+
+    Returns
+    -------
+    pairs : ndarray of int, shape (N (N - 1) / 2, 2)
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ParameterError(f"n: expected an integer number of robots >= 1, got {n!r}")
+    i, j = np.triu_indices(int(n), k=1)
+    return np.column_stack([i, j]).astype(int)
+
+
+def _obstacles(obstacles):
+    """Return ``(array, kind)`` with kind ``'points'`` for ``(n, 2)`` or ``'rectangles'`` for ``(n, 4)``."""
+    if obstacles is None:
+        return np.zeros((0, 2)), "points"
+    arr = as_array("obstacles", obstacles)
+    if arr.ndim != 2 or arr.shape[1] not in (2, 4):
+        raise ShapeError(
+            f"obstacles: expected points of shape (n, 2) or rectangles (xmin, ymin, xmax, ymax) of shape (n, 4), "
+            f"got shape {arr.shape}"
+        )
+    if arr.shape[1] == 2:
+        return arr, "points"
+    bad = (arr[:, 0] > arr[:, 2]) | (arr[:, 1] > arr[:, 3])
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ParameterError(
+            f"obstacles: expected xmin <= xmax and ymin <= ymax for every rectangle, got rectangle {k} = {arr[k].tolist()}"
+        )
+    return arr, "rectangles"
+
+
+def _points(name, points):
+    arr = as_array(name, points)
+    if arr.ndim < 1 or arr.shape[-1] != 2:
+        raise ShapeError(f"{name}: expected shape (..., 2) (points x, y), got shape {arr.shape}")
+    return arr
+
+
+def _signed_distance(p, obs, kind, want_grad):
+    """Signed distance (and gradient) of points ``p`` (..., M, 2) to obstacles: (..., M, n) [, (..., M, n, 2)]."""
+    p = p[..., :, None, :]  # (..., M, 1, 2)
+    if kind == "points":
+        diff = p - obs  # (..., M, n, 2)
+        dist = np.linalg.norm(diff, axis=-1)
+        if not want_grad:
+            return dist
+        with np.errstate(invalid="ignore", divide="ignore"):
+            grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
+        return dist, grad
+    return signed_rect_distance_rows(p, obs, want_grad)  # (..., M, 1, 2) against (n, 4): broadcast to (..., M, n)
+
+
+def signed_rect_distance_rows(p, rects, want_grad=False):
+    """Signed distance (and gradient) of points ``p`` (..., 2) to rectangles ``rects`` (..., 4), broadcast.
+
+    Outside: the distance to the nearest point of the rectangle; inside: minus the distance to the nearest
+    edge, whose outward normal is the gradient (first of ``xmin, xmax, ymin, ymax`` on a tie).  One
+    rectangle per point (the selected rows of Eq. (23) in :mod:`reference.mpc`) or, broadcast, every point
+    against every rectangle (:func:`_signed_distance`, Eqs. (6), (19)).
+    """
+    x, y = p[..., 0], p[..., 1]
+    x0, y0, x1, y1 = rects[..., 0], rects[..., 1], rects[..., 2], rects[..., 3]
+    dx = x - np.clip(x, x0, x1)
+    dy = y - np.clip(y, y0, y1)
+    outside = np.sqrt(dx * dx + dy * dy)
+    depths = np.stack(np.broadcast_arrays(x - x0, x1 - x, y - y0, y1 - y), axis=-1)
+    is_out = outside > 0
+    dist = np.where(is_out, outside, -depths.min(axis=-1))
+    if not want_grad:
+        return dist
+    o = np.where(is_out, outside, 1.0)
+    g_out = np.stack([dx / o, dy / o], axis=-1)
+    grad = np.where(is_out[..., None], g_out, _EDGE_NORMALS[depths.argmin(axis=-1)])
+    return dist, grad
+
+
+def obstacle_distance(points, obstacles):
+    """Signed distance from points to obstacles, the distance in Eqs. (6), (19) and (27).
+
+    Parameters
+    ----------
+    points : array_like, shape (..., M, 2)
+        Positions [m].
+    obstacles : array_like, shape (n, 2) or (n, 4), or None
+        Points ``q_ok`` or rectangles ``xmin, ymin, xmax, ymax`` [m]; ``None``
+        means no obstacle.
+
+    Returns
+    -------
+    dist : ndarray, shape (..., M, n)
+        ``||p - q_ok||`` for points; for rectangles the distance to the
+        nearest point of the rectangle outside it and minus the distance to
+        the nearest edge inside it (0 on the boundary) [m].
+    """
+    p = _points("points", points)
+    obs, kind = _obstacles(obstacles)
+    if p.ndim == 1:
+        return _signed_distance(p[None], obs, kind, False)[0]
+    return _signed_distance(p, obs, kind, False)
+
+
+def obstacle_distance_gradient(points, obstacles):
+    """Gradient of :func:`obstacle_distance` with respect to the points (Eqs. (19), (23)).
+
+    Outside an obstacle: the unit vector from its nearest point to ``p``.
+    Inside a rectangle (and on its boundary): the outward normal of the
+    nearest edge (the first in the order ``xmin, xmax, ymin, ymax`` on a tie).
+    At a point obstacle itself (distance 0) the gradient is undefined and
+    returned as zero.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., M, 2)
+        Positions [m].
+    obstacles : array_like, shape (n, 2) or (n, 4), or None
+        Points or rectangles [m].
+
+    Returns
+    -------
+    grad : ndarray, shape (..., M, n, 2)
+        Unit vectors (zero only in the degenerate case above).
+    """
+    p = _points("points", points)
+    obs, kind = _obstacles(obstacles)
+    if p.ndim == 1:
+        return _signed_distance(p[None], obs, kind, True)[1][0]
+    return _signed_distance(p, obs, kind, True)[1]
+
+
+
+def _check_rects(name, rect):
+    r = np.asarray(rect, dtype=float)
+    if r.ndim not in (1, 2) or r.shape[-1] != 4:
+        raise ShapeError(f"{name}: expected shape (4,) or (n, 4) [xmin, ymin, xmax, ymax], got shape {r.shape}")
+    if not np.all(np.isfinite(r)):
+        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
+    bad = (r[..., 0] > r[..., 2]) | (r[..., 1] > r[..., 3])
+    if np.any(bad):
+        first = np.atleast_2d(r)[np.atleast_1d(bad)][0]
+        raise ParameterError(f"{name}: expected xmin <= xmax and ymin <= ymax, got {first.tolist()}")
+    return r
+
+
+def _check_points(name, points):
+    p = np.asarray(points, dtype=float)
+    if p.ndim < 1 or p.shape[-1] != 2:
+        raise ShapeError(f"{name}: expected shape (..., 2), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
+    return p
+
+
+def _rect_dist(p, r):
+    """Unchecked distance of points ``p (..., 2)`` to one rectangle ``r (4,)``."""
+    dx = np.maximum(np.maximum(r[0] - p[..., 0], p[..., 0] - r[2]), 0.0)
+    dy = np.maximum(np.maximum(r[1] - p[..., 1], p[..., 1] - r[3]), 0.0)
+    return np.hypot(dx, dy)
+
+
+def _nearest(p, r):
+    return np.stack([np.clip(p[..., 0], r[0], r[2]), np.clip(p[..., 1], r[1], r[3])], axis=-1)
+
+
+def rect_distance(points, rect):
+    """Exact Euclidean distance from points to an axis-aligned rectangle (Eq. (6), Section 2).
+
+    ``dist(p, R) = hypot(max(xmin - x, 0, x - xmax), max(ymin - y, 0, y - ymax))``;
+    zero inside or on ``R``.  This is the obstacle distance of Eq. (6) when the
+    obstacle is the rectangle ``R`` rather than the point ``q_ok``.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., 2)
+        Points [m].
+    rect : array_like, shape (4,) or (n, 4)
+        ``[xmin, ymin, xmax, ymax]`` [m] (``xmin <= xmax``, ``ymin <= ymax``).
+
+    Returns
+    -------
+    ndarray, shape (...) for one rectangle, (..., n) for ``n`` rectangles
+        Distance [m].
+    """
+    p = _check_points("points", points)
+    r = _check_rects("rect", rect)
+    if r.ndim == 1:
+        return _rect_dist(p, r)
+    return np.stack([_rect_dist(p, rk) for rk in r], axis=-1) if len(r) else np.zeros(p.shape[:-1] + (0,))
+
+
+def nearest_point(points, rect):
+    """Nearest point of an axis-aligned rectangle to each point (Eq. (6), Section 2).
+
+    The componentwise clip of the point into ``[xmin, xmax] x [ymin, ymax]``;
+    the point itself when inside.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., 2)
+        Points [m].
+    rect : array_like, shape (4,) or (n, 4)
+        Rectangle(s) ``[xmin, ymin, xmax, ymax]`` [m].
+
+    Returns
+    -------
+    ndarray, shape (..., 2) for one rectangle, (..., n, 2) for ``n`` rectangles
+    """
+    p = _check_points("points", points)
+    r = _check_rects("rect", rect)
+    if r.ndim == 1:
+        return _nearest(p, r)
+    return np.stack([_nearest(p, rk) for rk in r], axis=-2) if len(r) else np.zeros(p.shape[:-1] + (0, 2))
