@@ -1,4 +1,4 @@
-"""Benchmark of the MPC of Eqs. (21)-(25) (issue 4): per-tick solve time, and SLSQP against CasADi/IPOPT.
+"""Benchmark of the MPC of Eqs. (21)-(25): per-tick solve time, and SLSQP against CasADi/IPOPT.
 
 ``python -m benchmarks.bench_mpc [--quick] [--no-casadi] [--json PATH]``
 
@@ -61,7 +61,7 @@ from threadpoolctl import threadpool_limits
 
 from reference.mpc import MPCController
 from reference.scenario import load_scenario, scenario_from_dict
-from reference.simulation import simulate
+from reference.assemble import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "validation" / "scenarios" / "paper.toml"
@@ -101,10 +101,10 @@ def formation_dict(n, seed, duration=9.0, speed=0.75, spacing=(1.3, 1.5), thickn
     The far edge of an obstacle is ``2 s - 1 - d - thickness`` (0.55-1.05 m
     with the defaults) from the other neighbour's line, so that neighbour
     may pass within ``Rc2`` of an obstacle that robot ``i`` sensed before it
-    senses it itself (before ``reference.mpc`` c015a20 this made the whole
-    problem infeasible -- ``u_c = K e`` cannot move a robot whose error is
-    zero -- and every robot got the fallback; ``spacing=(1.4, 1.5),
-    thickness=0.1`` avoids that geometry).  With a smaller ``d`` or planner
+    senses it itself (the MPC holds a robot only to the obstacles it has
+    sensed: held to this one, the neighbour's problem would be infeasible,
+    ``u_c = K e`` cannot move a robot whose error is zero; ``spacing=(1.4,
+    1.5), thickness=0.1`` avoids that geometry).  With a smaller ``d`` or planner
     clearance the robot itself passes the obstacle closer than ``Rc2``
     before it reaches its new desired path, and most ticks are infeasible
     from their history on.
@@ -172,7 +172,7 @@ def _tick_stats(res, cpu):
 
 
 def paper_runs(quick=False, repeats=3):
-    """Per-tick solve time and run wall time on the paper scenario, both settings (Section 4, issue 4).
+    """Per-tick solve time and run wall time on the paper scenario, both settings (Section 4).
 
     Parameters
     ----------
@@ -195,7 +195,7 @@ def paper_runs(quick=False, repeats=3):
         for _ in range(1 if quick else repeats):
             ctrl = MPCController.from_scenario(sc, setting=setting)
             c0 = time.process_time()
-            res = simulate(sc, ctrl, seed=1, duration=1.0 if quick else None)
+            res = run_scenario(sc, ctrl, seed=1, duration=1.0 if quick else None)
             runs.append(_tick_stats(res, time.process_time() - c0))
         keys = ("median_ms", "p95_ms", "max_ms", "mean_ms", "wall_s", "cpu_s")
         out[setting] = {"runs": runs, "median": {k: float(np.median([r[k] for r in runs])) for k in keys}}
@@ -207,9 +207,8 @@ def paper_runs(quick=False, repeats=3):
 
 def _active_value(prob, x):
     """Smallest pair/obstacle constraint value on the full set at ``x`` [m] (Eqs. (23)-(24))."""
-    prob.evaluate(x, sens=False)
-    vals = [prob._pair_vals(full=True).ravel(), prob._obs_vals(full=True).ravel()]
-    vals = np.concatenate(vals)
+    pair, obst, _ = prob.full_rows(x)
+    vals = np.concatenate([pair.ravel(), obst.ravel()])
     return float(vals.min()) if vals.size else np.inf
 
 
@@ -247,7 +246,7 @@ def capture(scenario, n_max, seed, duration=None):
 
     ctrl._solve = wrapped  # instance attribute shadowing the method
     try:
-        res = simulate(scenario, ctrl, seed=seed, duration=duration)
+        res = run_scenario(scenario, ctrl, seed=seed, duration=duration)
     finally:
         del ctrl._solve  # back to the class's method (a copy must not inherit a bound one)
     if len(kept) > n_max:
@@ -263,7 +262,7 @@ def _slsqp(ctrl, item):
     x, status, info = ctrl._solve(prob, item["x0"], np.zeros_like(item["x0"]), t0, item["gamma"])
     el = time.perf_counter() - t0
     cpu = time.process_time() - c0
-    n_sel = len(prob.sel_pair) + len(prob.sel_obs) + (0 if prob.gamma is None else len(prob.term_ticks))
+    n_sel = prob.n_selected
     return {
         "x": x,
         "status": status,
@@ -295,7 +294,7 @@ def solve_one(ctrl, item, use_casadi=True):
     prob = item["prob"]
     x0 = item["x0"]
     prob.select(x0, st.prune)
-    n_full = int(prob._pair_vals(full=True).size + prob._obs_vals(full=True).size + (0 if prob.gamma is None else len(prob.term_ticks)))
+    n_full = int(sum(rows.size for rows in prob.full_rows(x0)))
     rec = {"vars": int(prob.pred.P), "cons_full": n_full, "tick": item["tick"], "feas_tol": st.feas_tol, "status_run": item["status_run"]}
     rec["slsqp"] = _slsqp(ctrl, item)
     loose = copy.copy(ctrl)
@@ -307,7 +306,7 @@ def solve_one(ctrl, item, use_casadi=True):
 
         prob.select(x0, st.prune)
         J0 = prob.objective_value(x0)
-        jscale = 1.0 / max(J0, prob.w_stage * prob.pred.n * prob.pred.H * 1e-6)  # as reference.mpc's _solve
+        jscale = 1.0 / max(J0, prob.w_stage * prob.pred.n * prob.pred.H * 1e-6)  # as MPCController._minimize
         model = CasadiMPC(prob, st.gain_bound)
         rec["identity"] = compare(prob, st.gain_bound, [x0, rec["slsqp"]["x"]], model=model)
         r = model.solve(x0, jscale, st.feas_tol, st.prune, attempts=getattr(st, "restarts", 0) + 2)
@@ -339,7 +338,7 @@ def _q(v, q):
 
 
 def summarize(n, recs, res):
-    """One table row from the per-problem records of :func:`solve_one` (issue 4 table).
+    """One table row from the per-problem records of :func:`solve_one`.
 
     Parameters
     ----------
@@ -397,7 +396,7 @@ def summarize(n, recs, res):
 
 
 def formation_bench(counts=None, use_casadi=True, quick=False):
-    """Part (b): capture and re-solve the problems of formations of N robots (Eqs. (21)-(25), issue 4).
+    """Part (b): capture and re-solve the problems of formations of N robots (Eqs. (21)-(25)).
 
     Parameters
     ----------
@@ -514,7 +513,7 @@ def _compact(r):
 
 
 def main(quick=False, use_casadi=True, json_path=None):
-    """Run parts (a) and (b) and print the tables (issue 4 benchmark of Eqs. (21)-(25)).
+    """Run parts (a) and (b) and print the tables (benchmark of Eqs. (21)-(25)).
 
     Parameters
     ----------

@@ -6,8 +6,8 @@ For formations of N robots (chain couplings, as :class:`reference.mpc.MPCControl
 builds them for neighbours that can meet), the paper's loop (``lambda = -10``,
 ``delta = 0.01 s``, ``tau_ca_bar = 0.025 s``, measurements 3 ticks old) and the
 corrected horizon (120 ticks, gain blocks of 30 ticks), it times
-:meth:`reference.mpc.Predictor.errors` (what a line-search point costs) and
-:meth:`~reference.mpc.Predictor.sensitivities` (what an SLSQP iterate adds) for
+:meth:`reference.mpc.Predictor.run` (the errors: what a line-search point costs) and
+:attr:`reference.mpc.Prediction.S` (the sensitivities: what an SLSQP iterate adds) for
 both methods, and checks that they agree.  This is where
 :data:`reference.mpc.BANDED_MAX_ROBOTS` comes from.
 
@@ -40,10 +40,10 @@ def _times(f, repeats):
     return np.asarray(out) * 1e6
 
 
-def case(n, H=120, L=30, mm=3, tau_act=0.025, seed=0):
+def case(n, H=120, block_ticks=30, mm=3, tau_ca_bar=0.025, seed=0):
     """Predictors (both methods) and a random point for ``n`` robots (Remark 1)."""
-    model = zoh_discretize(-10.0, 0.01, tau_act, n)
-    bt = (np.arange(H) + 7) // L
+    model = zoh_discretize(-10.0, 0.01, tau_ca_bar, n)
+    bt = (np.arange(H) + 7) // block_ticks
     couple = [(i, i + 1) for i in range(n - 1)]
     params = []
     for b in range(bt.max() + 1):
@@ -67,10 +67,10 @@ def bench(counts=(3, 5, 6, 7, 8, 10, 15, 20), repeats=40):
             row = {"n": n, "P": preds["banded"].P}
             outs = {}
             for m, pr in preds.items():
-                E, U, work = pr.errors(theta, E_hist, u_hist)
-                outs[m] = (E, pr.sensitivities(work))
-                te = _times(lambda: pr.errors(theta, E_hist, u_hist), repeats)
-                ts = _times(lambda: pr.sensitivities(work), repeats)
+                out = pr.run(theta, E_hist, u_hist)
+                outs[m] = (out.E, out.S)
+                te = _times(lambda: pr.run(theta, E_hist, u_hist), repeats)
+                ts = _times(lambda: pr._sensitivities(out._work), repeats)  # the sensitivity pass alone
                 row[m] = {"errors_median_us": float(np.median(te)), "errors_min_us": float(te.min()),
                           "sens_median_us": float(np.median(ts)), "sens_min_us": float(ts.min())}
             row["max_abs_diff"] = float(max(np.abs(a - b).max() for a, b in zip(outs["banded"], outs["chunked"])))

@@ -2,7 +2,7 @@
 
 ``python -m benchmarks.bench_simulation [--repeats 5] [--cpu N] [--profile] [--json PATH]``
 
-Runs :func:`reference.simulation.simulate` on ``validation/scenarios/paper.toml``
+Runs :func:`reference.assemble.run_scenario` on ``validation/scenarios/paper.toml``
 (its full 20 s: 2000 controller ticks of 10 ms, 20000 plant steps of 1 ms,
 three robots, two obstacles, uniform delays) ``--repeats`` times per
 controller and prints the median / min / max wall time of a run and the cost
@@ -36,8 +36,8 @@ from pathlib import Path
 
 from threadpoolctl import threadpool_limits
 
+from reference.assemble import run_scenario
 from reference.scenario import load_scenario
-from reference.simulation import simulate
 
 SCENARIO = Path(__file__).resolve().parent.parent / "validation" / "scenarios" / "paper.toml"
 FLOOR_S = 5.0  # [s] issue 3: the 20-s paper scenario with `fixed` on one core
@@ -46,14 +46,14 @@ CONTROLLERS = ("fixed", "auxiliary")
 
 def time_runs(scenario, controller, repeats):
     """Wall and CPU times [s] of ``repeats`` runs after one warm-up, and the run's tick and plant-step counts."""
-    res = simulate(scenario, controller)  # warm-up
+    res = run_scenario(scenario, controller)  # warm-up
     if res.aborted:
         raise RuntimeError(f"{controller}: the warm-up run stopped early: {res.aborted}")
     steps = len(res.t_fine)
     walls, cpus = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        res = simulate(scenario, controller)
+        res = run_scenario(scenario, controller)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
     return walls, cpus, steps, len(res.t)
@@ -63,7 +63,7 @@ def profile_run(scenario, controller="fixed", top=25):
     """cProfile table (own time) of one run, as text."""
     prof = cProfile.Profile()
     prof.enable()
-    simulate(scenario, controller)
+    run_scenario(scenario, controller)
     prof.disable()
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(top)

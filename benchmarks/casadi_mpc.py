@@ -1,4 +1,4 @@
-"""The MPC problem of Eqs. (21)-(25) of one tick, rebuilt in CasADi and solved with IPOPT (issue 4).
+"""The MPC problem of Eqs. (21)-(25) of one tick, rebuilt in CasADi and solved with IPOPT.
 
 An independent formulation of :class:`reference.mpc.MPCProblem`, used as an
 oracle by :mod:`benchmarks.bench_mpc`: same decision variables, same

@@ -13,28 +13,22 @@ the obstacle constraint of Eq. (6) becomes, for every robot ``i`` and obstacle `
            \\ge R_{c_2}                                            \\qquad (19), (23)
 
 with the selectors ``a_ij E = e_i - e_j`` (Eq. (18)) and ``a_i E = e_i``
-(Eq. (20)) of :mod:`reference.error_dynamics`.  Every constraint is returned
-as a value ``g(E)`` with ``g >= 0`` meaning *satisfied*, together with its
-analytic gradient with respect to ``E``:
-
-* pair constraint ``g_ij(E) = ||e_i - e_j + q_ijd|| - Rc1`` for the pairs of
-  :func:`pair_indices` (``i < j``: the constraint is symmetric in ``i, j``);
-* obstacle constraint ``g_ik(E) = dist(q_id + e_i, O_k) - Rc2``;
-* terminal constraint of Eq. (25), ``g(E) = gamma - ||E||_2``, with
-  ``||E||_2`` the Euclidean norm of the stacked ``2N`` vector at the terminal
-  time (the reading under which Lemma 1 holds; see ``paper_notes.md``).
+(Eq. (20)) of :mod:`reference.error_dynamics`.  Every constraint is a value
+``g(E)``, ``g >= 0`` meaning *satisfied*, with its analytic gradient in ``E``:
+the pair constraint ``||e_i - e_j + q_ijd|| - Rc1`` for the pairs ``i < j`` of
+:func:`reference.geometry.pair_indices`, the obstacle constraint
+``dist(q_id + e_i, O_k) - Rc2``, and the terminal constraint of Eq. (25),
+``gamma - ||E||_2`` with ``||E||_2`` the Euclidean norm of the stacked ``2N``
+vector at the terminal time (the reading under which Lemma 1 holds; see
+``paper_notes.md``).
 
 Obstacles
 ---------
-The paper's obstacles are points ``q_ok`` (Eqs. (6), (19), (27)); its
-simulations draw rectangles (Fig. 3).  Both are accepted: an ``(n, 2)`` array
-is ``n`` points, an ``(n, 4)`` array ``n`` axis-aligned rectangles
-``xmin, ymin, xmax, ymax``.  ``dist`` is the *signed* distance: for a
-rectangle, the Euclidean distance to its nearest point outside and minus the
-depth (distance to the nearest edge) inside, so the value and its gradient
-stay informative when a point has entered the obstacle.  The signed distance
-is 1-Lipschitz, which is all Lemma 1 needs, so Eqs. (26)-(28) carry over to
-rectangles unchanged.
+The paper's obstacles are points ``q_ok`` (Eqs. (6), (19), (27)); its simulations draw rectangles
+(Fig. 3).  Both are accepted: ``(n, 2)`` points or ``(n, 4)`` axis-aligned rectangles ``xmin, ymin, xmax,
+ymax``.  ``dist`` is the *signed* distance: for a rectangle, the distance to its nearest point outside and
+minus the depth (distance to the nearest edge) inside, so the value and its gradient stay informative when a
+point has entered the obstacle.  It is 1-Lipschitz, all Lemma 1 needs: Eqs. (26)-(28) carry over unchanged.
 
 Lemma 1 and Eq. (28)
 --------------------
@@ -46,6 +40,17 @@ given.  A bound ``<= 0`` means the desired paths already come closer than
 ``Rc1`` to each other or than ``Rc2`` to an obstacle: the terminal set of
 Eq. (25) is empty (or ``{0}``) and Lemma 1 guarantees nothing.
 
+Rows: one implementation for the MPC and for the checks
+-------------------------------------------------------
+:func:`pair_rows`, :func:`obstacle_rows` and :func:`terminal_rows` evaluate the
+constraints on positions ``q = q_d + E`` (every combination at every sample,
+or one ``(tick, pair)`` per row) and, given the sensitivities
+``S = dE / d theta`` of the prediction (Eq. (22)), their Jacobian by the chain
+rule ``dg / dtheta = (dg / dE) S``.  They are unchecked (the MPC calls them at
+every evaluation); the checked public functions wrap them (a gradient is the
+Jacobian with ``S`` the identity).  The terminal rows are the smooth form
+``gamma^2 - ||E||_2^2`` of Eq. (25) (the same set for ``gamma >= 0``).
+
 Shapes: ``E`` is ``(N, 2)``, the stacked ``(2N,)`` of Eq. (12), or
 ``(samples, N, 2)``; ``qd`` is ``(N, 2)`` or ``(samples, N, 2)`` and
 broadcasts against ``E``.  Lengths in [m].
@@ -56,14 +61,13 @@ from __future__ import annotations
 import numpy as np
 
 from ._checks import as_array, nonnegative, positive
-from .exceptions import ParameterError, ShapeError
-from .geometry import _obstacles, _points, _signed_distance, obstacle_distance, obstacle_distance_gradient, pair_indices
-from .geometry import signed_rect_distance_rows as _rect_distance_rows
+from .exceptions import ShapeError
+from .geometry import _obstacles, pair_indices, signed_rect_distance_rows
 
 __all__ = [
-    "pair_indices",
-    "obstacle_distance",
-    "obstacle_distance_gradient",
+    "pair_rows",
+    "obstacle_rows",
+    "terminal_rows",
     "pair_constraint",
     "pair_constraint_gradient",
     "obstacle_constraint",
@@ -75,8 +79,149 @@ __all__ = [
     "gamma_bound",
 ]
 
-# Outward normals of the rectangle edges x = xmin, x = xmax, y = ymin, y = ymax
-# (used for the gradient of the signed distance inside a rectangle).
+# Below this distance [m] the direction of a pair is undefined; its unit vector is scaled down to zero
+# (this module's choice; far below any length of the problem).
+_TINY = 1e-12
+
+
+# ----------------------------------------------------------------------------- rows (unchecked)
+
+
+def pair_rows(q, pairs, Rc1, ticks=None, S=None):
+    """Pair constraint rows ``g = ||q_i - q_j|| - Rc1`` (``= ||a_ij E + q_ijd|| - Rc1``), Eqs. (16), (17), (24).
+
+    Unchecked inputs (:func:`pair_constraint` is the checked form).
+
+    Parameters
+    ----------
+    q : ndarray, shape (..., N, 2)
+        Positions ``q_d + E`` [m]; ``(T, N, 2)`` when ``ticks`` is given.
+    pairs : ndarray of int, shape (P, 2)
+        ``(i, j)`` of each row.
+    Rc1 : float
+        Collision radius [m].
+    ticks : ndarray of int, shape (P,), optional
+        The first-axis index of ``q`` of each row; ``None``: every pair at every leading index.
+    S : ndarray, shape q.shape + (M,), optional
+        Sensitivities ``dq / dtheta`` (``= dE / dtheta``); when given, the Jacobian is returned too.
+
+    Returns
+    -------
+    g : ndarray, shape (..., P), or (P,) with ``ticks``
+        [m]; ``>= 0`` means satisfied.
+    jac : ndarray, shape g.shape + (M,)
+        ``n_ij (S_i - S_j)``, ``n_ij`` the unit vector from ``q_j`` to ``q_i``
+        (scaled down to zero below 1e-12 m, where it is undefined); with ``S`` only.
+    """
+    i, j = pairs[:, 0], pairs[:, 1]
+    if ticks is None:
+        diff = q[..., i, :] - q[..., j, :]
+    else:
+        diff = q[ticks, i] - q[ticks, j]
+    nrm = np.linalg.norm(diff, axis=-1)
+    g = nrm - Rc1
+    if S is None:
+        return g
+    unit = diff / np.maximum(nrm, _TINY)[..., None]
+    if ticks is None:
+        return g, np.einsum("...k,...kp->...p", unit, S[..., i, :, :] - S[..., j, :, :])
+    return g, np.einsum("ck,ckp->cp", unit, S[ticks, i] - S[ticks, j])
+
+
+def _distance_rows(p, obs, want_grad):
+    """Signed distance of points ``p`` (..., 2) to obstacles ``obs`` (..., 2) or (..., 4), broadcast (Eq. (19))."""
+    if obs.shape[-1] == 4:
+        return signed_rect_distance_rows(p, obs, want_grad)
+    diff = p - obs
+    dist = np.linalg.norm(diff, axis=-1)
+    if not want_grad:
+        return dist
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
+    return dist, grad
+
+
+def obstacle_rows(q, obstacles, Rc2, pairs=None, ticks=None, S=None):
+    """Obstacle constraint rows ``g = dist(q_i, O_k) - Rc2``, Eqs. (19), (23), and their Jacobian.
+
+    ``dist``: the signed distance (:func:`reference.geometry.obstacle_distance`).  Unchecked inputs.
+
+    Parameters
+    ----------
+    q : ndarray, shape (..., N, 2)
+        Positions ``q_d + E`` [m]; ``(T, N, 2)`` when ``ticks`` is given.
+    obstacles : ndarray, shape (n, 2) or (n, 4)
+        Points or rectangles ``xmin, ymin, xmax, ymax`` [m].
+    Rc2 : float
+        Obstacle radius [m].
+    pairs : ndarray of int, shape (R, 2), optional
+        ``(robot i, obstacle k)`` of each row; ``None``: every robot against every obstacle.
+    ticks : ndarray of int, shape (R,), optional
+        With ``pairs``: the first-axis index of ``q`` of each row; ``None``: every leading index.
+    S : ndarray, shape q.shape + (M,), optional
+        Sensitivities ``dq / dtheta``; when given, the Jacobian is returned too.
+
+    Returns
+    -------
+    g : ndarray
+        [m]: shape (..., N, n) without ``pairs``, (..., R) with ``pairs``,
+        (R,) with ``pairs`` and ``ticks``.
+    jac : ndarray, shape g.shape + (M,)
+        ``grad dist(q_i, O_k) S_i``; with ``S`` only.
+    """
+    want = S is not None
+    if pairs is None:
+        out = _distance_rows(q[..., :, None, :], obstacles, want)
+    else:
+        i, k = pairs[:, 0], pairs[:, 1]
+        out = _distance_rows(q[..., i, :] if ticks is None else q[ticks, i], obstacles[k], want)
+    if not want:
+        return out - Rc2
+    d, grad = out
+    if pairs is None:
+        return d - Rc2, np.einsum("...ink,...ikp->...inp", grad, S)
+    if ticks is None:
+        return d - Rc2, np.einsum("...k,...kp->...p", grad, S[..., i, :, :])
+    return d - Rc2, np.einsum("ck,ckp->cp", grad, S[ticks, i])
+
+
+def terminal_rows(E, gamma, S=None):
+    """Terminal constraint rows ``g = gamma^2 - ||E||_2^2``, the smooth form of Eq. (25), and their Jacobian.
+
+    For ``gamma >= 0``, ``g >= 0`` iff ``||E||_2 <= gamma``.  Unchecked inputs
+    (:func:`terminal_constraint` is the checked form).
+
+    Parameters
+    ----------
+    E : ndarray, shape (..., N, 2)
+        Errors [m], one row per leading index (the ticks of the terminal window).
+    gamma : float
+        Terminal radius [m] (Eq. (28)).
+    S : ndarray, shape E.shape + (M,), optional
+        Sensitivities ``dE / dtheta``; when given, the Jacobian is returned too.
+
+    Returns
+    -------
+    g : ndarray, shape E.shape[:-2]
+        [m^2].
+    jac : ndarray, shape g.shape + (M,)
+        ``-2 E^T S``; with ``S`` only.
+    """
+    g = gamma**2 - np.einsum("...nk,...nk->...", E, E)
+    if S is None:
+        return g
+    return g, -2.0 * np.einsum("...nk,...nkp->...p", E, S)
+
+
+def _identity_sensitivity(shape):
+    """``dE / dE`` as sensitivities ``(..., N, 2, 2N)`` for errors of ``shape`` (..., N, 2)."""
+    n = shape[-2]
+    return np.broadcast_to(np.eye(2 * n).reshape(n, 2, 2 * n), tuple(shape) + (2 * n,))
+
+
+# ----------------------------------------------------------------------------- checked constraints
+
+
 def _errors_and_desired(E, qd):
     """Return ``e, qd`` broadcast to a common shape (..., N, 2), accepting the stacked ``(2N,)`` ``E``."""
     e = as_array("E", E)
@@ -100,42 +245,37 @@ def pair_constraint(E, qd, Rc1):
     """Collision constraint values ``g_ij = ||e_i - e_j + q_ijd|| - Rc1``, Eqs. (16), (17), (24).
 
     ``g_ij >= 0`` means robots ``i`` and ``j`` are at least ``Rc1`` apart.
+    :func:`pair_rows` on every pair of :func:`reference.geometry.pair_indices`.
 
     Parameters
     ----------
-    E : array_like, shape (N, 2), (2N,) or (samples, N, 2)
-        Tracking errors [m].
-    qd : array_like, shape (N, 2) or (samples, N, 2)
-        Desired positions ``q_id`` [m].
+    E, qd : array_like
+        Tracking errors ``(N, 2)``, ``(2N,)`` or ``(samples, N, 2)``; desired positions ``(N, 2)`` or
+        ``(samples, N, 2)`` [m].
     Rc1 : float
         Collision radius ``Rc1 > 0`` [m] (Eq. (5)).
 
     Returns
     -------
     g : ndarray, shape (..., P)
-        One value per pair of :func:`pair_indices` [m].
+        One value per pair, in the order of :func:`reference.geometry.pair_indices` [m].
     """
     e, qd = _errors_and_desired(E, qd)
     Rc1 = positive("Rc1", Rc1, "m")
-    pairs = pair_indices(qd.shape[-2])
-    i, j = pairs[:, 0], pairs[:, 1]
-    rel = e[..., i, :] - e[..., j, :] + (qd[..., i, :] - qd[..., j, :])  # a_ij E + q_ijd, Eq. (17)
-    return np.linalg.norm(rel, axis=-1) - Rc1
+    return pair_rows(qd + e, pair_indices(qd.shape[-2]), Rc1)
 
 
 def pair_constraint_gradient(E, qd):
     """Gradient of :func:`pair_constraint` with respect to ``E`` (Eqs. (17), (24)).
 
-    ``d g_ij / d e_i = n_ij`` and ``d g_ij / d e_j = -n_ij`` with ``n_ij`` the
-    unit vector from ``q_j`` to ``q_i``; zero where the robots coincide
-    (gradient undefined).
+    ``d g_ij / d e_i = n_ij = -d g_ij / d e_j``, ``n_ij`` the unit vector from ``q_j`` to ``q_i`` (zero where the
+    robots coincide): the Jacobian of :func:`pair_rows` with ``S`` the identity.
 
     Parameters
     ----------
-    E : array_like, shape (N, 2), (2N,) or (samples, N, 2)
-        Tracking errors [m].
-    qd : array_like, shape (N, 2) or (samples, N, 2)
-        Desired positions [m].
+    E, qd : array_like
+        Tracking errors ``(N, 2)``, ``(2N,)`` or ``(samples, N, 2)``; desired positions ``(N, 2)`` or
+        ``(samples, N, 2)`` [m].
 
     Returns
     -------
@@ -145,30 +285,21 @@ def pair_constraint_gradient(E, qd):
     """
     e, qd = _errors_and_desired(E, qd)
     n = qd.shape[-2]
-    pairs = pair_indices(n)
-    i, j = pairs[:, 0], pairs[:, 1]
-    rel = e[..., i, :] - e[..., j, :] + (qd[..., i, :] - qd[..., j, :])
-    norm = np.linalg.norm(rel, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        unit = np.where(norm > 0, rel / np.where(norm > 0, norm, 1.0), 0.0)
-    grad = np.zeros(e.shape[:-2] + (len(pairs), n, 2))
-    p = np.arange(len(pairs))
-    grad[..., p, i, :] = unit
-    grad[..., p, j, :] = -unit
-    return grad
+    _, jac = pair_rows(qd + e, pair_indices(n), 0.0, S=_identity_sensitivity(e.shape))
+    return jac.reshape(jac.shape[:-1] + (n, 2))
 
 
 def obstacle_constraint(E, qd, obstacles, Rc2):
     """Obstacle constraint values ``g_ik = dist(q_id + e_i, O_k) - Rc2``, Eqs. (19), (23).
 
     ``g_ik >= 0`` means robot ``i`` is at least ``Rc2`` from obstacle ``k``.
+    :func:`obstacle_rows` on every robot-obstacle combination.
 
     Parameters
     ----------
-    E : array_like, shape (N, 2), (2N,) or (samples, N, 2)
-        Tracking errors [m].
-    qd : array_like, shape (N, 2) or (samples, N, 2)
-        Desired positions [m].
+    E, qd : array_like
+        Tracking errors ``(N, 2)``, ``(2N,)`` or ``(samples, N, 2)``; desired positions ``(N, 2)`` or
+        ``(samples, N, 2)`` [m].
     obstacles : array_like, shape (n, 2) or (n, 4), or None
         Points ``q_ok`` or rectangles ``xmin, ymin, xmax, ymax`` [m].
     Rc2 : float
@@ -177,25 +308,25 @@ def obstacle_constraint(E, qd, obstacles, Rc2):
     Returns
     -------
     g : ndarray, shape (..., N, n)
-        Signed distance (see :func:`obstacle_distance`) minus ``Rc2`` [m].
+        Signed distance (:func:`reference.geometry.obstacle_distance`) minus ``Rc2`` [m].
     """
     e, qd = _errors_and_desired(E, qd)
     Rc2 = positive("Rc2", Rc2, "m")
-    obs, kind = _obstacles(obstacles)
-    return _signed_distance(qd + e, obs, kind, False) - Rc2  # a_i E - (q_ok - q_id), Eq. (19)
+    obs, _ = _obstacles(obstacles)
+    return obstacle_rows(qd + e, obs, Rc2)  # a_i E - (q_ok - q_id), Eq. (19)
 
 
 def obstacle_constraint_gradient(E, qd, obstacles):
     """Gradient of :func:`obstacle_constraint` with respect to ``E`` (Eqs. (19), (23)).
 
-    ``g_ik`` depends on ``e_i`` only, through :func:`obstacle_distance_gradient`.
+    ``g_ik`` depends on ``e_i`` only, through :func:`reference.geometry.obstacle_distance_gradient`.
+    The Jacobian of :func:`obstacle_rows` with ``S`` the identity.
 
     Parameters
     ----------
-    E : array_like, shape (N, 2), (2N,) or (samples, N, 2)
-        Tracking errors [m].
-    qd : array_like, shape (N, 2) or (samples, N, 2)
-        Desired positions [m].
+    E, qd : array_like
+        Tracking errors ``(N, 2)``, ``(2N,)`` or ``(samples, N, 2)``; desired positions ``(N, 2)`` or
+        ``(samples, N, 2)`` [m].
     obstacles : array_like, shape (n, 2) or (n, 4), or None
         Points or rectangles [m].
 
@@ -205,13 +336,10 @@ def obstacle_constraint_gradient(E, qd, obstacles):
         ``grad[..., i, k, m, :] = d g_ik / d e_m`` (zero unless ``m = i``).
     """
     e, qd = _errors_and_desired(E, qd)
-    obs, kind = _obstacles(obstacles)
-    _, g = _signed_distance(qd + e, obs, kind, True)  # (..., N, n, 2)
+    obs, _ = _obstacles(obstacles)
     n = qd.shape[-2]
-    grad = np.zeros(g.shape[:-1] + (n, 2))
-    r = np.arange(n)
-    grad[..., r, :, r, :] = np.moveaxis(g, -3, 0)
-    return grad
+    _, jac = obstacle_rows(qd + e, obs, 0.0, S=_identity_sensitivity(e.shape))
+    return jac.reshape(jac.shape[:-1] + (n, 2))
 
 
 def _stacked(E):
@@ -227,9 +355,9 @@ def _stacked(E):
 def terminal_constraint(E, gamma):
     """Terminal constraint value ``g = gamma - ||E||_2`` of Eq. (25).
 
-    ``||E||_2`` is the Euclidean norm of the stacked ``2N`` error at the
-    terminal time (pointwise, not the l2 norm of the function ``E`` over a
-    window: under that reading Lemma 1 is false, see ``paper_notes.md``).
+    ``||E||_2``: the Euclidean norm of the stacked ``2N`` error at the terminal time (not the l2 norm of the
+    function ``E`` over a window: under that reading Lemma 1 is false, ``paper_notes.md``).  Computed from
+    :func:`terminal_rows` as ``(gamma^2 - ||E||^2) / (gamma + ||E||)``: its sign is that of the MPC's rows.
 
     Parameters
     ----------
@@ -244,15 +372,18 @@ def terminal_constraint(E, gamma):
         ``gamma - ||E||_2`` [m]; ``>= 0`` means satisfied.
     """
     gamma = nonnegative("gamma", gamma, "m")
-    norm = np.linalg.norm(_stacked(E), axis=-1)
-    out = gamma - norm
+    flat = _stacked(E)
+    rows = terminal_rows(flat.reshape(flat.shape[:-1] + (-1, 2)), gamma)
+    den = gamma + np.sqrt(np.maximum(gamma**2 - rows, 0.0))
+    out = np.where(den > 0, rows / np.where(den > 0, den, 1.0), 0.0)
     return float(out) if np.ndim(out) == 0 else out
 
 
 def terminal_constraint_gradient(E):
     """Gradient of :func:`terminal_constraint` with respect to the stacked ``E`` of Eq. (25).
 
-    ``-E / ||E||_2``; zero at ``E = 0`` (where the norm is not differentiable).
+    ``-E / ||E||_2`` (zero at ``E = 0``, where the norm is not differentiable): the Jacobian of
+    :func:`terminal_rows` with ``S`` the identity, ``-2 E``, divided by ``2 ||E||_2``.
 
     Parameters
     ----------
@@ -265,10 +396,14 @@ def terminal_constraint_gradient(E):
     """
     arr = as_array("E", E)
     flat = _stacked(arr)
-    norm = np.linalg.norm(flat, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        g = np.where(norm > 0, -flat / np.where(norm > 0, norm, 1.0), 0.0)
+    e = flat.reshape(flat.shape[:-1] + (-1, 2))
+    sq, jac = terminal_rows(e, 0.0, S=_identity_sensitivity(e.shape))
+    norm = np.sqrt(-sq)[..., None]
+    g = np.where(norm > 0, jac / np.where(norm > 0, 2.0 * norm, 1.0), 0.0)
     return g.reshape(arr.shape)
+
+
+# ----------------------------------------------------------------------------- gamma of Eq. (28)
 
 
 def _desired(qd):
@@ -293,7 +428,7 @@ def pair_gamma_terms(qd, Rc1):
     Returns
     -------
     terms : ndarray, shape (samples, P)
-        Pairs in the order of :func:`pair_indices` [m]; ``samples = 1`` for ``(N, 2)`` input.
+        Pairs in the order of :func:`reference.geometry.pair_indices` [m]; ``samples = 1`` for ``(N, 2)`` input.
     """
     qd = _desired(qd)
     Rc1 = positive("Rc1", Rc1, "m")
@@ -304,6 +439,8 @@ def pair_gamma_terms(qd, Rc1):
 
 def obstacle_gamma_terms(qd, obstacles, Rc2):
     """The right-hand sides ``dist(q_id, O_k) - Rc2`` of Eq. (27), per sample, robot and obstacle.
+
+    :func:`obstacle_rows` at ``E = 0``.
 
     Parameters
     ----------
@@ -321,18 +458,18 @@ def obstacle_gamma_terms(qd, obstacles, Rc2):
     """
     qd = _desired(qd)
     Rc2 = positive("Rc2", Rc2, "m")
-    obs, kind = _obstacles(obstacles)
-    return _signed_distance(qd, obs, kind, False) - Rc2
+    obs, _ = _obstacles(obstacles)
+    return obstacle_rows(qd, obs, Rc2)
 
 
-def gamma_bound(qd, obstacles, Rc1, Rc2):
+def gamma_bound(qd, obstacles, Rc1, Rc2, mask=None):
     """Largest terminal radius ``gamma`` allowed by Eq. (28) (Remark 3; Eqs. (26), (27)).
 
     The minimum over the horizon samples, the pairs (Eq. (26)) and the
-    robot-obstacle combinations (Eq. (27)).  With no obstacles only the pair
-    terms count, with ``N = 1`` only the obstacle terms, with neither the
-    bound is ``+inf``.  The minimum is taken on the samples given, not over
-    continuous time.
+    robot-obstacle combinations (Eq. (27)) that ``mask`` keeps.  With no
+    obstacle term only the pair terms count, with ``N = 1`` only the obstacle
+    terms, with neither the bound is ``+inf``.  The minimum is taken on the
+    samples given, not over continuous time.
 
     Parameters
     ----------
@@ -340,10 +477,11 @@ def gamma_bound(qd, obstacles, Rc1, Rc2):
         Desired positions over the horizon ``[t, t + Tp]`` [m].
     obstacles : array_like, shape (n, 2) or (n, 4), or None
         Points ``q_ok`` or rectangles ``xmin, ymin, xmax, ymax`` [m].
-    Rc1 : float
-        Collision radius ``Rc1 > 0`` [m].
-    Rc2 : float
-        Obstacle radius ``Rc2 > 0`` [m].
+    Rc1, Rc2 : float
+        Radii ``> 0`` of Eqs. (5), (6) [m].
+    mask : array_like of bool, shape (N, n), optional
+        Which robot is held to which obstacle's constraint (default: every
+        robot to every obstacle).
 
     Returns
     -------
@@ -351,7 +489,11 @@ def gamma_bound(qd, obstacles, Rc1, Rc2):
         [m]; may be zero or negative: then the terminal set of Eq. (25) is
         ``{0}`` or empty and Lemma 1 says nothing.
     """
-    terms = np.concatenate(
-        [pair_gamma_terms(qd, Rc1).reshape(-1), obstacle_gamma_terms(qd, obstacles, Rc2).reshape(-1)]
-    )
+    og = obstacle_gamma_terms(qd, obstacles, Rc2)
+    if mask is not None:
+        mask = np.asarray(mask, bool)
+        if mask.shape != og.shape[1:]:
+            raise ShapeError(f"mask: expected shape {og.shape[1:]} (robots, obstacles), got shape {mask.shape}")
+        og = og[:, mask]
+    terms = np.concatenate([pair_gamma_terms(qd, Rc1).reshape(-1), og.reshape(-1)])
     return float(terms.min()) if terms.size else float("inf")

@@ -44,9 +44,11 @@ from .exceptions import ParameterError, ShapeError
 
 __all__ = [
     "central_input",
+    "central_input_matrix",
     "auxiliary_input",
     "total_input",
     "error_rate",
+    "OnboardLaw",
 ]
 
 
@@ -107,6 +109,61 @@ def central_input(e_delayed, alpha, k):
     return u.reshape(-1) if flat else u
 
 
+def central_input_matrix(e_delayed, K):
+    """Central input of Eq. (8) written with the gain matrix of Eq. (14): ``u_c = K e(t - tau)``.
+
+    Equal to :func:`central_input` with ``K = gain_matrix(alpha, k)`` (``tests/test_control_law.py``); this is
+    the form the controllers send, since the MPC's variables are the entries of ``K``.
+
+    Parameters
+    ----------
+    e_delayed : array_like, shape (N, 2)
+        Errors ``e_i(t - tau)`` [m] as received by the leader.
+    K : array_like, shape (N, N)
+        Gain matrix of Eq. (14) [1/s].
+
+    Returns
+    -------
+    u_c : ndarray, shape (N, 2)
+        Central inputs [m/s].
+    """
+    ed = np.asarray(e_delayed, float)
+    K = np.asarray(K, float)
+    if ed.ndim != 2 or ed.shape[1] != 2 or K.shape != (ed.shape[0], ed.shape[0]):
+        raise ShapeError(f"e_delayed, K: expected shapes (N, 2) and (N, N), got {ed.shape} and {K.shape}")
+    return K @ ed
+
+
+def _auxiliary(lam_vec, e, qd_dot):
+    """``lambda_i e_i + qd_dot_i`` on checked arrays (Eq. (8)); the one implementation of ``u_a``."""
+    return lam_vec[:, None] * e + qd_dot
+
+
+class OnboardLaw:
+    """The robots' side of Eqs. (7)-(8), built once from ``Lambda`` and called at every plant step.
+
+    Parameters
+    ----------
+    lam : float or array_like, shape (N,)
+        Diagonal of ``Lambda`` [1/s], each ``< 0`` (Eq. (11)).
+    n : int
+        Number of robots ``N``.
+    """
+
+    def __init__(self, lam, n):
+        self.lam = lambda_vector(lam, n)
+
+    def auxiliary(self, e, qd_dot):
+        """``u_a = lambda e(t) + qd_dot(t)`` (Eq. (8)) for errors ``e`` (N, 2) [m], velocities (N, 2) [m/s]."""
+        return _auxiliary(self.lam, e, qd_dot)
+
+    def total(self, u_c, e, qd_dot):
+        """``(u, u_a)`` with ``u = u_c + u_a`` (Eq. (7)); ``u_c`` (N, 2) is what the buffer applies (zero on a
+        failed link: Eq. (11))."""
+        u_a = _auxiliary(self.lam, e, qd_dot)
+        return u_c + u_a, u_a
+
+
 def auxiliary_input(e, qd_dot, lam):
     """Auxiliary (on-board) input ``u_ai = lambda_i e_i(t) + qd_dot_i(t)`` of Eq. (8).
 
@@ -127,8 +184,7 @@ def auxiliary_input(e, qd_dot, lam):
     ec, flat = _errors("e", e)
     n = ec.shape[0]
     qdd, _ = _errors("qd_dot", qd_dot, n)
-    lv = lambda_vector(lam, n)
-    u = lv[:, None] * ec + qdd
+    u = _auxiliary(lambda_vector(lam, n), ec, qdd)
     return u.reshape(-1) if flat else u
 
 

@@ -23,14 +23,14 @@ Sampled-data loop and its zero-order-hold discretization (Remark 1)
 -------------------------------------------------------------------
 The central controller runs every ``delta`` seconds.  At tick ``n`` it forms
 ``u[n] = K_n E_meas[n]`` from the newest measurement it holds, and the robot
-applies ``u[n]`` from time ``n delta + tau_act`` until the next packet is
-applied ``delta`` later (the buffer of Fig. 2 makes ``tau_act`` constant).
+applies ``u[n]`` from time ``n delta + tau_ca_bar`` until the next packet is
+applied ``delta`` later (the buffer of Fig. 2 makes ``tau_ca_bar`` constant).
 The measurement used at tick ``n`` was sampled ``m_meas`` ticks earlier
 (``E_meas[n] = E[n - m_meas]``), so the total delay of Eq. (13) is
-``tau = m_meas * delta + tau_act``.
+``tau = m_meas * delta + tau_ca_bar``.
 
 Between ticks the error obeys ``e_i' = lambda_i e_i + u_i(t)`` (Eq. (10) with
-the applied central input).  Write ``tau_act = m delta + eps`` with integer
+the applied central input).  Write ``tau_ca_bar = m delta + eps`` with integer
 ``m >= 0`` and ``0 <= eps < delta``.  Over ``[n delta, (n+1) delta)`` the
 applied input is ``u[n-m-1]`` until ``n delta + eps`` and ``u[n-m]`` after
 it, so the exact discretization is
@@ -40,7 +40,7 @@ it, so the exact discretization is
 with, per robot, ``A_d = exp(lambda delta)``,
 ``G_0 = (exp(lambda (delta - eps)) - 1) / lambda`` and
 ``G_1 = (exp(lambda delta) - exp(lambda (delta - eps))) / lambda``.
-When ``tau_act / delta`` is an integer, ``eps = 0`` and ``G_1 = 0``: the
+When ``tau_ca_bar / delta`` is an integer, ``eps = 0`` and ``G_1 = 0``: the
 paper's ``tau = m delta`` case.  When it is not, the fractional part is kept
 exactly through ``G_1`` (the standard treatment of a fractional input delay,
 Astrom & Wittenmark, *Computer-Controlled Systems*, Sec. 2.3) instead of
@@ -289,19 +289,19 @@ class DiscreteDelayModel:
         Diagonal of ``Lambda`` [1/s].
     delta : float
         Sampling interval [s].
-    tau_act : float
+    tau_ca_bar : float
         Actuation delay from a tick to the application of its packet [s].
     m : int
-        ``floor(tau_act / delta)`` (actuation delay in whole ticks).
+        ``floor(tau_ca_bar / delta)`` (actuation delay in whole ticks).
     eps : float
-        ``tau_act - m delta`` in ``[0, delta)`` [s].
+        ``tau_ca_bar - m delta`` in ``[0, delta)`` [s].
     Ad, G0, G1 : ndarray, shape (N,)
         Per-robot discretized coefficients (``G0``, ``G1`` in [s]).
     """
 
     lam: np.ndarray
     delta: float
-    tau_act: float
+    tau_ca_bar: float
     m: int
     eps: float
     Ad: np.ndarray
@@ -314,12 +314,12 @@ class DiscreteDelayModel:
         return int(self.lam.shape[0])
 
 
-# Relative tolerance below which tau_act / delta counts as an integer (Remark 1):
+# Relative tolerance below which tau_ca_bar / delta counts as an integer (Remark 1):
 # avoids a spurious G1 of order 1e-17 s from floating-point division.
 _GRID_RTOL = 1e-9
 
 
-def zoh_discretize(lam, delta, tau_act, n_robots=None):
+def zoh_discretize(lam, delta, tau_ca_bar, n_robots=None):
     """Zero-order-hold discretization of Eq. (13) with an actuation delay (Remark 1).
 
     Parameters
@@ -328,7 +328,7 @@ def zoh_discretize(lam, delta, tau_act, n_robots=None):
         Diagonal of ``Lambda`` [1/s], each ``< 0``.
     delta : float
         Sampling interval ``delta > 0`` [s].
-    tau_act : float
+    tau_ca_bar : float
         Delay ``>= 0`` from a controller tick to the application of its input
         [s]; need not be a multiple of ``delta`` (the fractional part enters
         exactly through ``G1``).
@@ -340,17 +340,17 @@ def zoh_discretize(lam, delta, tau_act, n_robots=None):
     DiscreteDelayModel
     """
     delta = positive("delta", delta, "s")
-    tau_act = nonnegative("tau_act", tau_act, "s")
+    tau_ca_bar = nonnegative("tau_ca_bar", tau_ca_bar, "s")
     lv = lambda_vector(lam, n_robots)
-    ratio = tau_act / delta
+    ratio = tau_ca_bar / delta
     m = int(np.floor(ratio + _GRID_RTOL))
-    eps = tau_act - m * delta
+    eps = tau_ca_bar - m * delta
     if eps < _GRID_RTOL * delta:
         eps = 0.0
     Ad = np.exp(lv * delta)
     G0 = np.expm1(lv * (delta - eps)) / lv
     G1 = (np.exp(lv * delta) - np.exp(lv * (delta - eps))) / lv
-    return DiscreteDelayModel(lv, delta, tau_act, m, eps, Ad, G0, G1)
+    return DiscreteDelayModel(lv, delta, tau_ca_bar, m, eps, Ad, G0, G1)
 
 
 def predict(model, E_hist, K_seq, u_hist, m_meas=0):

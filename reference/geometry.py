@@ -2,16 +2,25 @@
 
 Eq. (5) is the distance between two robots' offset points, Eq. (6) the distance of a robot's offset point to an
 obstacle.  The paper's obstacles are points ``q_ok``; its simulations (Section 4, Fig. 3) use rectangles, so the
-obstacle distance here is the distance to an axis-aligned rectangle ``[xmin, ymin, xmax, ymax]``:
+obstacle distance here is the distance to an axis-aligned rectangle ``[xmin, ymin, xmax, ymax]``.
 
-* :func:`rect_distance` -- the Euclidean distance, zero inside (what the metrics and the planner measure);
-* :func:`obstacle_distance` -- the *signed* distance, negative inside (minus the depth to the nearest edge), and
-  its gradient :func:`obstacle_distance_gradient`, which the constraints of Eqs. (19), (23) and (27) use so that a
-  predicted point inside a rectangle still has a direction out of it.  Outside a rectangle the two agree
-  (``tests/test_constraints.py``).
-
+Robot pairs (Eq. (5))
+---------------------
 :func:`pair_indices` fixes the one order of robot pairs ``(i, j)``, ``i < j``, used by Eqs. (17), (24), (26)
 and by the metrics.
+
+Distance to a rectangle (Eq. (6))
+---------------------------------
+* :func:`rect_distance` -- the Euclidean distance, zero inside (what the metrics and the planner of Section 2
+  measure), with :func:`nearest_point`, the nearest point of the rectangle;
+* :func:`obstacle_distance` -- the *signed* distance, negative inside (minus the depth to the nearest edge), and
+  its gradient :func:`obstacle_distance_gradient`, which the constraints of Eqs. (19), (23) and (27) use so that a
+  predicted point inside a rectangle still has a direction out of it; for point obstacles ``(n, 2)`` it is
+  ``||p - q_ok||``.  :func:`signed_rect_distance_rows` is its unchecked, broadcasting core.
+
+Outside a rectangle the two distances agree and inside the unsigned one is zero: ``rect_distance`` equals
+``max(obstacle_distance, 0)`` to rounding (``hypot`` against the square root of the sum of squares, a few ulps;
+``tests/test_geometry.py``).
 """
 
 from __future__ import annotations
@@ -30,8 +39,13 @@ __all__ = [
     "signed_rect_distance_rows",
 ]
 
+# Outward unit normals of the edges xmin, xmax, ymin, ymax of a rectangle (gradient of the signed distance inside).
 _EDGE_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 
+
+# ---------------------------------------------------------------------------
+# Robot pairs (Eq. (5))
+# ---------------------------------------------------------------------------
 
 def pair_indices(n):
     """The robot pairs ``(i, j)``, ``i < j``, of Eqs. (17), (24) and (26), in the order used everywhere.
@@ -55,6 +69,42 @@ def pair_indices(n):
     return np.column_stack([i, j]).astype(int)
 
 
+# ---------------------------------------------------------------------------
+# Input checks of points and obstacles
+# ---------------------------------------------------------------------------
+
+def _check_points(name, points):
+    """Checked finite points of shape ``(..., 2)`` [m] (the entries of :func:`rect_distance`, :func:`nearest_point`)."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim < 1 or p.shape[-1] != 2:
+        raise ShapeError(f"{name}: expected shape (..., 2), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
+    return p
+
+
+def _check_rects(name, rect):
+    """Checked rectangle(s) ``(4,)`` or ``(n, 4)`` ``[xmin, ymin, xmax, ymax]`` [m], finite, ``xmin <= xmax``, ``ymin <= ymax``."""
+    r = np.asarray(rect, dtype=float)
+    if r.ndim not in (1, 2) or r.shape[-1] != 4:
+        raise ShapeError(f"{name}: expected shape (4,) or (n, 4) [xmin, ymin, xmax, ymax], got shape {r.shape}")
+    if not np.all(np.isfinite(r)):
+        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
+    bad = (r[..., 0] > r[..., 2]) | (r[..., 1] > r[..., 3])
+    if np.any(bad):
+        first = np.atleast_2d(r)[np.atleast_1d(bad)][0]
+        raise ParameterError(f"{name}: expected xmin <= xmax and ymin <= ymax, got {first.tolist()}")
+    return r
+
+
+def _points(name, points):
+    """Checked finite points of shape ``(..., 2)`` [m] (the entries of the signed distance and of Eqs. (19), (23))."""
+    arr = as_array(name, points)
+    if arr.ndim < 1 or arr.shape[-1] != 2:
+        raise ShapeError(f"{name}: expected shape (..., 2) (points x, y), got shape {arr.shape}")
+    return arr
+
+
 def _obstacles(obstacles):
     """Return ``(array, kind)`` with kind ``'points'`` for ``(n, 2)`` or ``'rectangles'`` for ``(n, 4)``."""
     if obstacles is None:
@@ -76,34 +126,101 @@ def _obstacles(obstacles):
     return arr, "rectangles"
 
 
-def _points(name, points):
-    arr = as_array(name, points)
-    if arr.ndim < 1 or arr.shape[-1] != 2:
-        raise ShapeError(f"{name}: expected shape (..., 2) (points x, y), got shape {arr.shape}")
-    return arr
+# ---------------------------------------------------------------------------
+# Unsigned distance to a rectangle (Eq. (6), Section 2)
+# ---------------------------------------------------------------------------
+
+def _rect_dist(p, r):
+    """Unchecked distance of points ``p (..., 2)`` to one rectangle ``r (4,)``."""
+    dx = np.maximum(np.maximum(r[0] - p[..., 0], p[..., 0] - r[2]), 0.0)
+    dy = np.maximum(np.maximum(r[1] - p[..., 1], p[..., 1] - r[3]), 0.0)
+    return np.hypot(dx, dy)
 
 
-def _signed_distance(p, obs, kind, want_grad):
-    """Signed distance (and gradient) of points ``p`` (..., M, 2) to obstacles: (..., M, n) [, (..., M, n, 2)]."""
-    p = p[..., :, None, :]  # (..., M, 1, 2)
-    if kind == "points":
-        diff = p - obs  # (..., M, n, 2)
-        dist = np.linalg.norm(diff, axis=-1)
-        if not want_grad:
-            return dist
-        with np.errstate(invalid="ignore", divide="ignore"):
-            grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
-        return dist, grad
-    return signed_rect_distance_rows(p, obs, want_grad)  # (..., M, 1, 2) against (n, 4): broadcast to (..., M, n)
+def _nearest(p, r):
+    """Unchecked nearest point of one rectangle ``r (4,)`` to points ``p (..., 2)``: the componentwise clip."""
+    return np.stack([np.clip(p[..., 0], r[0], r[2]), np.clip(p[..., 1], r[1], r[3])], axis=-1)
 
+
+def rect_distance(points, rect):
+    """Exact Euclidean distance from points to an axis-aligned rectangle (Eq. (6), Section 2).
+
+    ``dist(p, R) = hypot(max(xmin - x, 0, x - xmax), max(ymin - y, 0, y - ymax))``;
+    zero inside or on ``R``.  This is the obstacle distance of Eq. (6) when the
+    obstacle is the rectangle ``R`` rather than the point ``q_ok``.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., 2)
+        Points [m].
+    rect : array_like, shape (4,) or (n, 4)
+        ``[xmin, ymin, xmax, ymax]`` [m] (``xmin <= xmax``, ``ymin <= ymax``).
+
+    Returns
+    -------
+    ndarray, shape (...) for one rectangle, (..., n) for ``n`` rectangles
+        Distance [m].
+    """
+    p = _check_points("points", points)
+    r = _check_rects("rect", rect)
+    if r.ndim == 1:
+        return _rect_dist(p, r)
+    return np.stack([_rect_dist(p, rk) for rk in r], axis=-1) if len(r) else np.zeros(p.shape[:-1] + (0,))
+
+
+def nearest_point(points, rect):
+    """Nearest point of an axis-aligned rectangle to each point (Eq. (6), Section 2).
+
+    The componentwise clip of the point into ``[xmin, xmax] x [ymin, ymax]``;
+    the point itself when inside.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., 2)
+        Points [m].
+    rect : array_like, shape (4,) or (n, 4)
+        Rectangle(s) ``[xmin, ymin, xmax, ymax]`` [m].
+
+    Returns
+    -------
+    ndarray, shape (..., 2) for one rectangle, (..., n, 2) for ``n`` rectangles
+    """
+    p = _check_points("points", points)
+    r = _check_rects("rect", rect)
+    if r.ndim == 1:
+        return _nearest(p, r)
+    return np.stack([_nearest(p, rk) for rk in r], axis=-2) if len(r) else np.zeros(p.shape[:-1] + (0, 2))
+
+
+# ---------------------------------------------------------------------------
+# Signed distance to an obstacle (Eqs. (6), (19), (23), (27))
+# ---------------------------------------------------------------------------
 
 def signed_rect_distance_rows(p, rects, want_grad=False):
-    """Signed distance (and gradient) of points ``p`` (..., 2) to rectangles ``rects`` (..., 4), broadcast.
+    """Signed distance (and its gradient) of points to rectangles, broadcast (Eqs. (6), (19), (23)).
 
-    Outside: the distance to the nearest point of the rectangle; inside: minus the distance to the nearest
-    edge, whose outward normal is the gradient (first of ``xmin, xmax, ymin, ymax`` on a tie).  One
-    rectangle per point (the selected rows of Eq. (23) in :mod:`reference.mpc`) or, broadcast, every point
-    against every rectangle (:func:`_signed_distance`, Eqs. (6), (19)).
+    Outside a rectangle: the distance to its nearest point; inside: minus the
+    distance to the nearest edge, whose outward normal is the gradient (the
+    first of ``xmin, xmax, ymin, ymax`` on a tie).  Unchecked inputs: used with
+    one rectangle per point (the selected rows of Eq. (23) in the MPC) or,
+    broadcast, every point against every rectangle (:func:`obstacle_distance`,
+    Eqs. (6), (19)).
+
+    Parameters
+    ----------
+    p : ndarray, shape (..., 2)
+        Points [m].
+    rects : ndarray, shape (..., 4)
+        Rectangles ``[xmin, ymin, xmax, ymax]`` [m], broadcast against ``p``.
+    want_grad : bool
+        Also return the gradient with respect to ``p``.
+
+    Returns
+    -------
+    dist : ndarray, shape: the broadcast of ``p.shape[:-1]`` and ``rects.shape[:-1]``
+        Signed distance [m].
+    grad : ndarray, shape ``dist.shape + (2,)``
+        Unit gradient; only when ``want_grad``.
     """
     x, y = p[..., 0], p[..., 1]
     x0, y0, x1, y1 = rects[..., 0], rects[..., 1], rects[..., 2], rects[..., 3]
@@ -119,6 +236,20 @@ def signed_rect_distance_rows(p, rects, want_grad=False):
     g_out = np.stack([dx / o, dy / o], axis=-1)
     grad = np.where(is_out[..., None], g_out, _EDGE_NORMALS[depths.argmin(axis=-1)])
     return dist, grad
+
+
+def _signed_distance(p, obs, kind, want_grad):
+    """Signed distance (and gradient) of points ``p`` (..., M, 2) to obstacles: (..., M, n) [, (..., M, n, 2)]."""
+    p = p[..., :, None, :]  # (..., M, 1, 2)
+    if kind == "points":
+        diff = p - obs  # (..., M, n, 2)
+        dist = np.linalg.norm(diff, axis=-1)
+        if not want_grad:
+            return dist
+        with np.errstate(invalid="ignore", divide="ignore"):
+            grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
+        return dist, grad
+    return signed_rect_distance_rows(p, obs, want_grad)  # (..., M, 1, 2) against (n, 4): broadcast to (..., M, n)
 
 
 def obstacle_distance(points, obstacles):
@@ -172,87 +303,3 @@ def obstacle_distance_gradient(points, obstacles):
     if p.ndim == 1:
         return _signed_distance(p[None], obs, kind, True)[1][0]
     return _signed_distance(p, obs, kind, True)[1]
-
-
-
-def _check_rects(name, rect):
-    r = np.asarray(rect, dtype=float)
-    if r.ndim not in (1, 2) or r.shape[-1] != 4:
-        raise ShapeError(f"{name}: expected shape (4,) or (n, 4) [xmin, ymin, xmax, ymax], got shape {r.shape}")
-    if not np.all(np.isfinite(r)):
-        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
-    bad = (r[..., 0] > r[..., 2]) | (r[..., 1] > r[..., 3])
-    if np.any(bad):
-        first = np.atleast_2d(r)[np.atleast_1d(bad)][0]
-        raise ParameterError(f"{name}: expected xmin <= xmax and ymin <= ymax, got {first.tolist()}")
-    return r
-
-
-def _check_points(name, points):
-    p = np.asarray(points, dtype=float)
-    if p.ndim < 1 or p.shape[-1] != 2:
-        raise ShapeError(f"{name}: expected shape (..., 2), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise NonFiniteError(f"{name}: expected finite values, got NaN/inf")
-    return p
-
-
-def _rect_dist(p, r):
-    """Unchecked distance of points ``p (..., 2)`` to one rectangle ``r (4,)``."""
-    dx = np.maximum(np.maximum(r[0] - p[..., 0], p[..., 0] - r[2]), 0.0)
-    dy = np.maximum(np.maximum(r[1] - p[..., 1], p[..., 1] - r[3]), 0.0)
-    return np.hypot(dx, dy)
-
-
-def _nearest(p, r):
-    return np.stack([np.clip(p[..., 0], r[0], r[2]), np.clip(p[..., 1], r[1], r[3])], axis=-1)
-
-
-def rect_distance(points, rect):
-    """Exact Euclidean distance from points to an axis-aligned rectangle (Eq. (6), Section 2).
-
-    ``dist(p, R) = hypot(max(xmin - x, 0, x - xmax), max(ymin - y, 0, y - ymax))``;
-    zero inside or on ``R``.  This is the obstacle distance of Eq. (6) when the
-    obstacle is the rectangle ``R`` rather than the point ``q_ok``.
-
-    Parameters
-    ----------
-    points : array_like, shape (..., 2)
-        Points [m].
-    rect : array_like, shape (4,) or (n, 4)
-        ``[xmin, ymin, xmax, ymax]`` [m] (``xmin <= xmax``, ``ymin <= ymax``).
-
-    Returns
-    -------
-    ndarray, shape (...) for one rectangle, (..., n) for ``n`` rectangles
-        Distance [m].
-    """
-    p = _check_points("points", points)
-    r = _check_rects("rect", rect)
-    if r.ndim == 1:
-        return _rect_dist(p, r)
-    return np.stack([_rect_dist(p, rk) for rk in r], axis=-1) if len(r) else np.zeros(p.shape[:-1] + (0,))
-
-
-def nearest_point(points, rect):
-    """Nearest point of an axis-aligned rectangle to each point (Eq. (6), Section 2).
-
-    The componentwise clip of the point into ``[xmin, xmax] x [ymin, ymax]``;
-    the point itself when inside.
-
-    Parameters
-    ----------
-    points : array_like, shape (..., 2)
-        Points [m].
-    rect : array_like, shape (4,) or (n, 4)
-        Rectangle(s) ``[xmin, ymin, xmax, ymax]`` [m].
-
-    Returns
-    -------
-    ndarray, shape (..., 2) for one rectangle, (..., n, 2) for ``n`` rectangles
-    """
-    p = _check_points("points", points)
-    r = _check_rects("rect", rect)
-    if r.ndim == 1:
-        return _nearest(p, r)
-    return np.stack([_nearest(p, rk) for rk in r], axis=-2) if len(r) else np.zeros(p.shape[:-1] + (0, 2))

@@ -6,9 +6,9 @@ shared packet-delaying network".  The agent-to-controller delay ``tau_ac(t)``
 is variable and known to the controller from the packets' time stamps; the
 controller-to-agent delay ``tau_ca(t)`` is unknown when the control is
 computed, so (as in ref. [31]) a buffer on the actuator side holds every
-control packet until its age equals the upper bound ``taubar_ca``: the
-actuation delay is the known constant ``taubar_ca`` and the total delay of
-Eq. (8) is ``tau = tau_ac + taubar_ca`` (still variable).  When the link to a
+control packet until its age equals the upper bound ``tau_ca_bar``: the
+actuation delay is the known constant ``tau_ca_bar`` and the total delay of
+Eq. (8) is ``tau = tau_ac + tau_ca_bar`` (still variable).  When the link to a
 robot fails, ``u_c,i = 0`` and the robot runs on ``u_a,i`` alone (Eq. (11)).
 
 The model
@@ -21,8 +21,8 @@ The model
   ``tau_ac(t) = t - t_s`` (the age of the newest sample).
 * Downlink (controller -> agent): :meth:`Network.send_input` draws the actual
   channel delay ``tau_ca``; the packet is LATE (never applied) if
-  ``tau_ca > taubar_ca``, else the buffer applies it exactly at
-  ``t_sent + taubar_ca``.  It stays applied until the next delivered packet's
+  ``tau_ca > tau_ca_bar``, else the buffer applies it exactly at
+  ``t_sent + tau_ca_bar``.  It stays applied until the next delivered packet's
   application time, or until it expires: ``on_missing="zero"`` -> expiry one
   controller interval ``delta`` after its application (the next packet was due
   then; from then ``u_c = 0``, Eq. (11)), ``"hold"`` -> two intervals (the last
@@ -32,7 +32,7 @@ The model
 * Outages ``(robot, start, end)``: on ``[start, end)`` the link of that robot
   is down.  An uplink packet whose flight ``[t_s, t_s + tau_ac]`` meets a window
   is dropped; a downlink packet whose flight-and-buffer interval
-  ``[t_sent, t_sent + taubar_ca]`` meets a window is dropped; during a window
+  ``[t_sent, t_sent + tau_ca_bar]`` meets a window is dropped; during a window
   ``u_c,i = 0`` (Eq. (11)), and a packet applied before a window expires at its
   start (the buffer is cleared; after the window the robot waits for a fresh
   packet).
@@ -59,9 +59,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import as_array, nonnegative, positive
-from .exceptions import NonFiniteError, ParameterError
+from .exceptions import NonFiniteError, ParameterError, ScenarioError
+from .options import Table
 
-__all__ = ["DelayModel", "DownlinkPacket", "Network"]
+__all__ = ["DelayModel", "delay_model_from_table", "DownlinkPacket", "Network"]
 
 # Relative slack on the expiry of a control packet (fraction of delta; this module's choice).
 _EXPIRY_SLACK = 1e-6
@@ -164,12 +165,20 @@ class DelayModel:
 
     @property
     def upper_bound(self):
-        """Largest delay the model can produce [s] (a valid ``taubar_ca`` of Section 2)."""
+        """Largest delay the model can produce [s] (a valid ``tau_ca_bar`` of Section 2)."""
         if self.kind == "constant":
             return self.value
         if self.kind == "uniform":
             return self.high
         return max(self.trace)
+
+    def describe(self):
+        """The model as it is written in a scenario file (Fig. 2)."""
+        if self.kind == "constant":
+            return f'{{ kind = "constant", value = {self.value:g} }}'
+        if self.kind == "uniform":
+            return f'{{ kind = "uniform", low = {self.low:g}, high = {self.high:g} }}'
+        return f'{{ kind = "trace", values = [{", ".join(f"{x:g}" for x in self.trace)}], mode = "{self.trace_mode}" }}'
 
     def sample(self, rng, size, start=0):
         """Draw ``size`` delays [s] (Section 2 ``tau_ac`` / ``tau_ca``, Fig. 2).
@@ -213,7 +222,7 @@ class DownlinkPacket:
     tau_ca : float
         Actual channel delay drawn [s].
     t_apply : float
-        ``t_sent + taubar_ca`` [s], the buffer's application time.
+        ``t_sent + tau_ca_bar`` [s], the buffer's application time.
     status : str
         ``"applied"``, ``"late"``, ``"lost"`` or ``"dropped_outage"``.
     u : tuple of float
@@ -242,9 +251,9 @@ class Network:
         Agent-to-controller delay ``tau_ac``.
     delay_ca : DelayModel
         Actual controller-to-agent delay ``tau_ca``.
-    delay_ca_bound : float
-        ``taubar_ca`` [s] (``>= 0``): every applied control packet is applied
-        exactly this long after it was sent; packets with ``tau_ca > taubar_ca``
+    tau_ca_bar : float
+        ``tau_ca_bar`` [s] (``>= 0``): every applied control packet is applied
+        exactly this long after it was sent; packets with ``tau_ca > tau_ca_bar``
         are late and never applied.
     delta : float
         Controller sampling interval [s] (``> 0``): a packet expires ``delta``
@@ -259,7 +268,7 @@ class Network:
         Policy when the next packet does not arrive (Eq. (11) for "zero").
     """
 
-    def __init__(self, n_robots, delay_ac, delay_ca, delay_ca_bound, delta, loss=0.0, outages=(), seed=0,
+    def __init__(self, n_robots, delay_ac, delay_ca, tau_ca_bar, delta, loss=0.0, outages=(), seed=0,
                  on_missing="zero"):
         if isinstance(n_robots, bool) or not isinstance(n_robots, (int, np.integer)) or n_robots < 1:
             raise ParameterError(f"n_robots: expected an integer >= 1, got {n_robots!r}")
@@ -269,7 +278,7 @@ class Network:
                 raise ParameterError(f"{name}: expected a DelayModel, got {type(model).__name__}")
         self._delay_ac = delay_ac
         self._delay_ca = delay_ca
-        self._bound = nonnegative("delay_ca_bound", delay_ca_bound, "s")
+        self._bound = nonnegative("tau_ca_bar", tau_ca_bar, "s")
         self._delta = positive("delta", delta, "s")
         p = _field_float("loss", loss)
         if not 0.0 <= p <= 1.0:
@@ -341,8 +350,8 @@ class Network:
         return self._n
 
     @property
-    def delay_ca_bound(self):
-        """``taubar_ca`` [s], the constant actuation delay of the buffer (Section 2, Fig. 2)."""
+    def tau_ca_bar(self):
+        """``tau_ca_bar`` [s], the constant actuation delay of the buffer (Section 2, Fig. 2)."""
         return self._bound
 
     @property
@@ -466,9 +475,9 @@ class Network:
 
         Draws the actual delay ``tau_ca`` and the loss event (one draw each,
         whatever the fate).  The packet is dropped if ``[t_sent, t_sent +
-        taubar_ca]`` meets an outage of the robot, else lost with probability
-        ``loss``, else late if ``tau_ca > taubar_ca``; otherwise the buffer
-        applies it exactly at ``t_sent + taubar_ca``.
+        tau_ca_bar]`` meets an outage of the robot, else lost with probability
+        ``loss``, else late if ``tau_ca > tau_ca_bar``; otherwise the buffer
+        applies it exactly at ``t_sent + tau_ca_bar``.
 
         Parameters
         ----------
@@ -551,7 +560,7 @@ class Network:
         """Piecewise-constant applied ``u_c`` of every robot on ``[t0, t1)`` (Section 2 buffer, Eq. (11)).
 
         The schedule accounts for the packets sent so far; it is final once
-        every packet with ``t_sent < t1 - taubar_ca`` has been sent (send
+        every packet with ``t_sent < t1 - tau_ca_bar`` has been sent (send
         before you query).
 
         Parameters
@@ -614,3 +623,42 @@ class Network:
             if start <= t < end:
                 return np.array(val, dtype=float)
         return np.zeros(2)
+
+
+def delay_model_from_table(value, where):
+    """A :class:`DelayModel` from a scenario's delay table ``{ kind = ..., ... }`` (Fig. 2).
+
+    Parameters
+    ----------
+    value : dict
+        ``{kind = "constant", value}``, ``{kind = "uniform", low, high}`` or
+        ``{kind = "trace", values, mode = "cycle" | "hold"}`` [s].
+    where : str
+        The key in the file (``"network.delay_ac"``), named in every error.
+
+    Returns
+    -------
+    DelayModel
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key, the expected value and what was found.
+    """
+    t = Table(value, where)
+    kind = t.string("kind", required=True, choices=_KINDS)
+    if kind == "constant":
+        model = DelayModel.constant(t.number("value", required=True, lo=0.0))
+    elif kind == "uniform":
+        lo = t.number("low", required=True, lo=0.0)
+        hi = t.number("high", required=True, lo=0.0)
+        if hi < lo:
+            raise ScenarioError(f"{where}.high: expected >= low = {lo}, got {hi}")
+        model = DelayModel.uniform(lo, hi)
+    else:
+        trace = t.vector("values", required=True)
+        if trace.size == 0 or np.any(trace < 0):
+            raise ScenarioError(f"{where}.values: expected a non-empty list of delays >= 0 [s], got {trace.tolist()}")
+        model = DelayModel.from_trace(trace.tolist(), t.string("mode", "cycle", choices=_TRACE_MODES))
+    t.done()
+    return model

@@ -1,5 +1,8 @@
 """Options as frozen dataclasses: one place for every default, unit, bound and error message.
 
+The parameters of the paper's Sections 2-4 (sampling interval, Lambda, radii, delays, ...) and of our
+controllers reach the code through scenario files; this module is how they are declared and checked.
+
 Ground layer (imports only :mod:`reference.exceptions`).  A section of a
 scenario file (``[controller]``, ``[network]``, ``[mpc]``, ...) is a frozen
 dataclass whose fields are declared with :func:`option`: the default is
@@ -26,9 +29,9 @@ from .exceptions import ScenarioError
 __all__ = ["option", "Table", "parse_section", "parse_overrides", "describe", "OptionDoc"]
 
 
-def option(default, *, doc, unit="", lo=None, hi=None, lo_open=False, choices=None, kind=None, key=None, parse=None,
-           factory=None):
-    """A dataclass field carrying its documentation and its validation rule.
+def option(default, *, doc, unit="", lo=None, hi=None, lo_open=False, hi_open=False, choices=None, kind=None, key=None,
+           parse=None, factory=None):
+    """A dataclass field carrying its documentation and its validation rule (a parameter of Sections 2-4).
 
     Parameters
     ----------
@@ -39,7 +42,9 @@ def option(default, *, doc, unit="", lo=None, hi=None, lo_open=False, choices=No
     unit : str
         Unit of the value (``"s"``, ``"m"``, ``"1/s"``, ``""``).
     lo, hi : float, optional
-        Bounds: ``value >= lo`` (``> lo`` with ``lo_open``), ``value <= hi``.
+        Bounds: ``value >= lo`` (``> lo`` with ``lo_open``), ``value <= hi`` (``< hi`` with ``hi_open``).
+    lo_open, hi_open : bool
+        Strict bounds.
     choices : tuple of str, optional
         Allowed strings.
     kind : str, optional
@@ -64,14 +69,15 @@ def option(default, *, doc, unit="", lo=None, hi=None, lo_open=False, choices=No
             kind = "str"
         else:
             raise TypeError(f"option: cannot infer the kind of default {default!r}; give kind= or parse=")
-    meta = dict(doc=doc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, choices=choices, kind=kind, key=key, parse=parse)
+    meta = dict(doc=doc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices, kind=kind, key=key,
+                parse=parse)
     if factory is not None:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
 
 
 class Table:
-    """A TOML table being validated: pops keys, and complains about leftovers.
+    """A TOML table being validated: pops keys, and complains about leftovers (Section 4 scenario files).
 
     Parameters
     ----------
@@ -91,17 +97,17 @@ class Table:
         self.known = set()  # every key asked for: the "expected" of an unknown-key message
 
     def key(self, name):
-        """The dotted name of ``name`` in this table."""
+        """The dotted name of ``name`` in this table (Section 4 scenario files)."""
         self.known.add(name)
         return f"{self.where}.{name}" if self.where else name
 
     def has(self, name):
-        """Whether the table states ``name``."""
+        """Whether the table states ``name`` (Section 4 scenario files)."""
         self.known.add(name)
         return name in self.data
 
     def number(self, name, default=None, *, lo=None, hi=None, lo_open=False, required=False, allow_none=False):
-        """Pop a finite number within the bounds."""
+        """Pop a finite number within the bounds (Section 4 scenario files)."""
         self.known.add(name)
         if name not in self.data:
             if required:
@@ -113,7 +119,7 @@ class Table:
         return check_number(v, self.key(name), lo=lo, hi=hi, lo_open=lo_open)
 
     def integer(self, name, default=None, *, lo=None, required=False):
-        """Pop an integer ``>= lo``."""
+        """Pop an integer ``>= lo`` (Section 4 scenario files)."""
         self.known.add(name)
         if name not in self.data:
             if required:
@@ -123,11 +129,11 @@ class Table:
         if isinstance(v, bool) or not isinstance(v, int):
             raise ScenarioError(f"{self.key(name)}: expected an integer, got {type(v).__name__} {v!r}")
         if lo is not None and v < lo:
-            raise ScenarioError(f"{self.key(name)}: expected an integer >= {lo}, got {v}")
+            raise ScenarioError(f"{self.key(name)}: expected >= {lo}, got {v}")
         return v
 
     def boolean(self, name, default=None):
-        """Pop ``true`` or ``false``."""
+        """Pop ``true`` or ``false`` (Section 4 scenario files)."""
         self.known.add(name)
         if name not in self.data:
             return default
@@ -137,7 +143,7 @@ class Table:
         return v
 
     def string(self, name, default=None, *, choices=None, required=False):
-        """Pop a string, one of ``choices`` if given."""
+        """Pop a string, one of ``choices`` if given (Section 4 scenario files)."""
         self.known.add(name)
         if name not in self.data:
             if required:
@@ -151,7 +157,7 @@ class Table:
         return v
 
     def vector(self, name, length=None, default=None, *, required=False):
-        """Pop a list of finite numbers (of ``length`` if given) as a float array."""
+        """Pop a list of finite numbers (of ``length`` if given) as a float array (Section 4 scenario files)."""
         self.known.add(name)
         if name not in self.data:
             if required:
@@ -168,17 +174,17 @@ class Table:
         return arr
 
     def table(self, name):
-        """Pop a sub-table (empty if absent)."""
+        """Pop a sub-table, empty if absent (Section 4 scenario files)."""
         self.known.add(name)
         return Table(self.data.pop(name, {}), self.key(name))
 
     def raw(self, name, default=None):
-        """Pop a value without checking it."""
+        """Pop a value without checking it (Section 4 scenario files)."""
         self.known.add(name)
         return self.data.pop(name, default)
 
     def done(self):
-        """Refuse any key nobody asked for."""
+        """Refuse any key nobody asked for (Section 4 scenario files)."""
         if self.data:
             keys = ", ".join(sorted(self.data))
             raise ScenarioError(
@@ -187,12 +193,31 @@ class Table:
 
 
 def is_number(x):
-    """A TOML number (int or float, not bool)."""
+    """A TOML number, int or float but not bool (Section 4 scenario files).
+
+    Parameters
+    ----------
+    x : object
+    """
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def check_number(v, where, *, lo=None, hi=None, lo_open=False):
-    """``float(v)`` if ``v`` is a finite number within the bounds, else a :class:`ScenarioError` naming ``where``."""
+def check_number(v, where, *, lo=None, hi=None, lo_open=False, hi_open=False):
+    """``float(v)`` if ``v`` is a finite number within the bounds, else a :class:`ScenarioError` naming ``where``.
+
+    A parameter of Sections 2-4 as read from a file.
+
+    Parameters
+    ----------
+    v : object
+        The value.
+    where : str
+        Its dotted key, named in the error.
+    lo, hi : float, optional
+        Bounds.
+    lo_open, hi_open : bool
+        Strict bounds.
+    """
     if not is_number(v):
         raise ScenarioError(f"{where}: expected a number, got {type(v).__name__} {v!r}")
     v = float(v)
@@ -200,8 +225,8 @@ def check_number(v, where, *, lo=None, hi=None, lo_open=False):
         raise ScenarioError(f"{where}: expected a finite number, got {v}")
     if lo is not None and (v <= lo if lo_open else v < lo):
         raise ScenarioError(f"{where}: expected {'>' if lo_open else '>='} {lo}, got {v}")
-    if hi is not None and v > hi:
-        raise ScenarioError(f"{where}: expected <= {hi}, got {v}")
+    if hi is not None and (v >= hi if hi_open else v > hi):
+        raise ScenarioError(f"{where}: expected {'<' if hi_open else '<='} {hi}, got {v}")
     return v
 
 
@@ -214,7 +239,7 @@ def _declared(cls):
 
 
 def parse_overrides(cls, data, where):
-    """Validate the keys a table states against ``cls``'s declaration; return ``{field: value}``.
+    """Validate the keys a table states against ``cls``'s declaration; return ``{field: value}`` (Section 4).
 
     Parameters
     ----------
@@ -255,12 +280,12 @@ def parse_overrides(cls, data, where):
             if isinstance(v, bool) or not isinstance(v, int):
                 raise ScenarioError(f"{w}: expected an integer, got {type(v).__name__} {v!r}")
             if m["lo"] is not None and v < m["lo"]:
-                raise ScenarioError(f"{w}: expected an integer >= {m['lo']}, got {v}")
+                raise ScenarioError(f"{w}: expected >= {m['lo']}, got {v}")
         elif kind in ("float", "float?"):
             if v is None and kind == "float?":
                 pass
             else:
-                v = check_number(v, w, lo=m["lo"], hi=m["hi"], lo_open=m["lo_open"])
+                v = check_number(v, w, lo=m["lo"], hi=m["hi"], lo_open=m["lo_open"], hi_open=m["hi_open"])
         else:
             raise TypeError(f"{cls.__name__}.{f.name}: unknown option kind {kind!r}")
         out[f.name] = v
@@ -270,7 +295,7 @@ def parse_overrides(cls, data, where):
 
 
 def parse_section(cls, data, where, base=None):
-    """``cls`` (or ``base``) with the keys of a table applied, validated (see :func:`parse_overrides`).
+    """``cls`` (or ``base``) with the keys of a table applied, validated (Section 4; see :func:`parse_overrides`).
 
     Parameters
     ----------
@@ -290,7 +315,7 @@ def parse_section(cls, data, where, base=None):
 
 @dataclass(frozen=True)
 class OptionDoc:
-    """One row of the scenario format's documentation (generated from a declaration)."""
+    """One row of the scenario format's documentation, generated from a declaration (Section 4)."""
 
     key: str
     default: object
@@ -308,13 +333,13 @@ def _rule(m):
     if m["lo"] is not None:
         parts.append(f"{'>' if m['lo_open'] else '>='} {m['lo']:g}")
     if m["hi"] is not None:
-        parts.append(f"<= {m['hi']:g}")
-    what = {"int": "integer", "float": "number", "float?": "number or absent"}.get(m["kind"], "table")
+        parts.append(f"{'<' if m['hi_open'] else '<='} {m['hi']:g}")
+    what = {"int": "integer", "float": "number", "float?": "number or absent", "gains": "number or list"}.get(m["kind"], "table")
     return what + (" " + ", ".join(parts) if parts else "")
 
 
 def describe(cls, base=None):
-    """The documentation rows of a declaration, in field order.
+    """The documentation rows of a declaration, in field order (Section 4 scenario format).
 
     Parameters
     ----------

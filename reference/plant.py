@@ -7,41 +7,18 @@ interface, so the one closed-loop simulator (:mod:`reference.simulation`)
 can run the kinematic model here or a physics model (:mod:`reference.physics`)
 with the same controller, network and planner:
 
-``max_step`` [s], ``reset(poses)``, ``step(v, omega, dt)``, ``poses``.
+``max_step`` [s], ``reset(poses)``, ``step(v, omega, dt)``, ``poses``
+(:class:`reference.interfaces.Plant`).
 """
 
 from __future__ import annotations
-
-from typing import Protocol
 
 import numpy as np
 
 from ._checks import as_array, positive
 from .exceptions import ParameterError
 
-__all__ = ["Plant", "KinematicPlant"]
-
-
-class Plant(Protocol):
-    """Interface of a robot plant (Section 2, Eqs. (1)-(3)).
-
-    Attributes
-    ----------
-    max_step : float
-        Largest step [s] the simulator may pass to :meth:`step`.
-    """
-
-    max_step: float
-
-    def reset(self, poses):
-        """Place the robots at ``poses`` (N, 3), at rest (Section 2, Eq. (1))."""
-
-    def step(self, v, omega, dt):
-        """Hold the commands ``v`` (N,) [m/s], ``omega`` (N,) [rad/s] of Eq. (3) for ``dt`` seconds."""
-
-    @property
-    def poses(self):
-        """Current poses (N, 3) (Section 2, Eq. (1))."""
+__all__ = ["KinematicPlant"]
 
 
 class KinematicPlant:
@@ -61,7 +38,7 @@ class KinematicPlant:
     omega_max : float, optional
         Limit on ``|omega|`` [rad/s]; commands beyond it are clipped.
     max_step : float
-        Largest step the simulator may take [s] (default 1 ms, the issue's bound).
+        Largest step the simulator may take [s] (default 1 ms: the simulator's longest step).
     """
 
     def __init__(self, n_robots, v_max=None, omega_max=None, max_step=1e-3):

@@ -1,41 +1,24 @@
 """Scenario files: robots, paths, obstacles, network and controller settings (Section 4).
 
-A scenario is a TOML file (read with :mod:`tomllib`) in the shape below; every
-section but ``[[robots]]`` may be left out, and the defaults are the paper's
-Section 4 values.  Unknown keys are errors, and every error names the key,
-the expected value and what was found::
+A scenario is a TOML file (read with :mod:`tomllib`) with the sections below; every section but
+``[[robots]]`` may be left out.  Each section is parsed once, at load, into a frozen dataclass whose fields
+carry their default (the paper's Section 4 value where the paper gives one), unit and bounds
+(:func:`reference.options.option`); ``[mpc]`` and ``[baseline]`` are parsed by the settings of their
+controllers (:mod:`reference.mpc.settings`, :mod:`reference.baseline.settings`).  Unknown keys are errors,
+and every error names the key, the expected value and what was found.  The key-by-key reference,
+generated from these declarations, is ``validation/scenarios/README.md`` (:func:`format_reference`;
+``tests/test_scenario.py`` checks it is current)::
 
-    duration = 20.0                      # [s]
-    [controller]                         # defaults: the paper's Section 4 values
-    sampling = 0.01                      # delta [s]
-    lambda = -10.0                       # Lambda = lambda * I  [1/s]
-    horizon = 0.1                        # Tp [s]
-    q_weight = 1.0                       # Q = q_weight * I
-    rc1 = 0.9                            # [m]
-    rc2 = 0.75                           # [m]
-    [fixed]                              # gains for the `fixed` controller [1/s]
-    alpha = -5.0                         # a number (all robots) or a list of N
-    k = -1.0                             # a number (all pairs) or an N x N list
-    [network]
-    delay_ac = { kind = "uniform", low = 0.02, high = 0.03 }   # or constant / trace
-    delay_ca = { kind = "uniform", low = 0.0, high = 0.025 }   # actual downlink delay
-    delay_ca_bound = 0.025               # [s]  buffer bound tau_ca_bar (Fig. 2)
-    loss = 0.0                           # packet loss probability
-    seed = 1
-    on_missing = "zero"                  # "zero" (Eq. 11) or "hold"
-    [robot]
-    d = 0.1                              # offset of the controlled point [m]
-    v_max = 1e9                          # optional limits [m/s], [rad/s]
-    omega_max = 1e9
-    [planner]
-    sensing_range = 0.95                 # [m]
-    clearance = 1.0                      # [m]
-    [plant]
-    kind = "kinematic"                   # or "mujoco"
-    step = 0.001                         # [s], at most 1 ms
-    [mpc]                                # see reference.mpc: setting + overrides
-    setting = "corrected"
-    [[robots]]                           # one table per robot, in order
+    duration = 20.0
+    [controller]          # delta, lambda, horizon, q_weight, rc1, rc2
+    [fixed]               # alpha, k: gains of the `fixed` controller
+    [network]             # delay_ac, delay_ca, tau_ca_bar, loss, seed, on_missing
+    [robot]               # d, v_max, omega_max
+    [planner]             # sensing_range, clearance
+    [plant]               # kind, step
+    [mpc]                 # setting = "paper" | "corrected", then any MPCSettings field
+    [baseline]            # method, k_max, tau
+    [[robots]]            # one table per robot, in order
     path = { kind = "arc", center = [0.0, 0.0], radius = 3.0, start_deg = 180.0, end_deg = 0.0, duration = 18.0 }
     start = [x, y, theta_deg]            # optional, pose of the wheel-axis centre
     [[obstacles]]
@@ -50,16 +33,21 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from .baseline.settings import BaselineOptions, parse_baseline
 from .exceptions import ReferenceError_, ScenarioError
-from .planner import ArcPath, LinePath
+from .mpc.settings import MPCOptions, parse_mpc
+from .network import DelayModel, delay_model_from_table
+from .options import Table, describe, is_number, option, parse_section
+from .paths import ArcPath, LinePath
 
 __all__ = [
     "ControllerParams",
+    "FixedGains",
     "NetworkParams",
     "RobotParams",
     "PlannerParams",
@@ -70,70 +58,106 @@ __all__ = [
     "scenario_from_dict",
     "translate_scenario",
     "permute_scenario",
+    "format_reference",
 ]
 
-# ----------------------------------------------------------------------------- parameter records
+#: Keys renamed to the paper's symbols: the old spelling gets an error that says the new one.
+RENAMED = {"controller.sampling": "delta", "network.delay_ca_bound": "tau_ca_bar"}
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+def _raw(value, where):
+    """Keep a value as written; :func:`_gains` checks it once the robot count is known."""
+    return value
 
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Central-controller parameters (Section 4 defaults; Eqs. (13), (15), (21)-(25)).
+    """``[controller]``: the central controller of Section 3 (Eqs. (13), (15), (21)-(25)).
 
     Attributes
     ----------
-    sampling : float
-        Sampling interval ``delta`` [s]; the paper never states it, 0.01 s is
-        our default (``paper_notes.md``).
+    delta : float
+        Sampling interval [s]; the paper never states it (``paper_notes.md``).
     lam : float
-        ``Lambda = lam * I`` [1/s] (Section 4: -10).
+        ``Lambda = lam * I`` [1/s], ``< 0`` (file key ``lambda``).
     horizon : float
-        Prediction horizon ``Tp`` [s] (Section 4: 0.1).
+        Prediction horizon ``T_p`` [s].
     q_weight : float
-        ``Q = q_weight * I`` (Section 4: 1).
+        ``Q = q_weight * I`` of Eq. (21).
     rc1, rc2 : float
-        Collision radii of Eqs. (5), (6) [m] (Section 4: 0.9, 0.75).
+        Radii of Eqs. (5), (6) [m].
     """
 
-    sampling: float = 0.01  # [s] our choice, paper silent
-    lam: float = -10.0  # [1/s] Section 4
-    horizon: float = 0.1  # [s] Section 4
-    q_weight: float = 1.0  # Section 4
-    rc1: float = 0.9  # [m] Section 4
-    rc2: float = 0.75  # [m] Section 4
+    delta: float = option(0.01, unit="s", lo=0.0, lo_open=True, doc="sampling interval delta (paper silent; our choice)")
+    lam: float = option(-10.0, unit="1/s", hi=0.0, hi_open=True, key="lambda",
+                        doc="Lambda = lambda I; < 0 keeps a robot on its path alone (Eq. (11); Section 4: -10)")
+    horizon: float = option(0.1, unit="s", lo=0.0, lo_open=True, doc="prediction horizon T_p (Section 4: 0.1)")
+    q_weight: float = option(1.0, lo=0.0, lo_open=True, doc="Q = q_weight I of Eq. (21) (Section 4: 1)")
+    rc1: float = option(0.9, unit="m", lo=0.0, doc="robot-robot radius R_c1 of Eq. (5) (Section 4: 0.9)")
+    rc2: float = option(0.75, unit="m", lo=0.0, doc="robot-obstacle radius R_c2 of Eq. (6) (Section 4: 0.75)")
+
+
+@dataclass(frozen=True)
+class FixedGains:
+    """``[fixed]``: constant gains of Eq. (8) for the ``fixed`` controller.
+
+    Attributes
+    ----------
+    alpha : float or list
+        ``alpha_i`` [1/s]: one number for every robot, or a list of N.
+    k : float or list
+        ``k_ij`` [1/s]: one number for every pair, or an N x N list (diagonal ignored).
+    """
+
+    alpha: object = option(-5.0, kind="gains", unit="1/s", doc="alpha_i: a number (every robot) or a list of N",
+                           parse=_raw)
+    k: object = option(-1.0, kind="gains", unit="1/s", doc="k_ij: a number (every pair) or an N x N list", parse=_raw)
 
 
 @dataclass(frozen=True)
 class NetworkParams:
-    """The delay channel of Fig. 2 (Section 2).
+    """``[network]``: the delay channel of Fig. 2 (Section 2).
 
     Attributes
     ----------
-    delay_ac : dict
-        Agent-to-controller delay model (``kind`` constant / uniform / trace) [s].
-    delay_ca : dict
-        Actual controller-to-agent channel delay model [s]; packets later than
-        ``delay_ca_bound`` are never applied.
-    delay_ca_bound : float
-        Buffer bound ``tau_ca_bar`` [s].
+    delay_ac : reference.network.DelayModel
+        Uplink delay ``tau_ac`` [s].
+    delay_ca : reference.network.DelayModel or None
+        Actual downlink delay ``tau_ca`` [s]; ``None``: uniform on ``[0, tau_ca_bar]``.  Packets later than
+        ``tau_ca_bar`` are never applied.
+    tau_ca_bar : float
+        Downlink bound the buffer enforces [s].
     loss : float
         Packet-loss probability, each direction.
     seed : int
         Seed of the channel's random streams.
     on_missing : str
-        What a robot applies when a packet is missing: ``"zero"`` or ``"hold"``.
+        What a robot applies when a packet is missing: ``"zero"`` (Eq. (11)) or ``"hold"``.
     """
 
-    delay_ac: dict = field(default_factory=lambda: {"kind": "uniform", "low": 0.02, "high": 0.03})
-    delay_ca: dict | None = None  # None: uniform on [0, delay_ca_bound]
-    delay_ca_bound: float = 0.025  # [s]; with mean tau_ac = 0.025 s the total mean delay is the paper's 0.05 s
-    loss: float = 0.0
-    seed: int = 1
-    on_missing: str = "zero"
+    delay_ac: DelayModel = option(None, factory=lambda: DelayModel.uniform(0.02, 0.03), unit="s",
+                                  parse=delay_model_from_table,
+                                  doc="uplink delay model tau_ac (constant, uniform or trace)")
+    delay_ca: DelayModel | None = option(None, unit="s", parse=delay_model_from_table,
+                                         doc="actual downlink delay model; absent: uniform on [0, tau_ca_bar]")
+    tau_ca_bar: float = option(0.025, unit="s", lo=0.0,
+                               doc="downlink bound of the buffer (with mean tau_ac 0.025 s: total 0.05 s, Section 4)")
+    loss: float = option(0.0, lo=0.0, hi=1.0, doc="packet-loss probability, each direction")
+    seed: int = option(1, lo=0, doc="seed of the channel's random streams")
+    on_missing: str = option("zero", choices=("zero", "hold"), doc="input when a packet is missing (zero: Eq. (11))")
+
+    @property
+    def downlink(self):
+        """The downlink delay model in force: ``delay_ca``, or uniform on ``[0, tau_ca_bar]`` (Fig. 2)."""
+        return self.delay_ca if self.delay_ca is not None else DelayModel.uniform(0.0, self.tau_ca_bar)
 
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Robot geometry and limits (Eqs. (1)-(3)).
+    """``[robot]``: geometry and limits (Eqs. (1)-(3)).
 
     Attributes
     ----------
@@ -143,14 +167,15 @@ class RobotParams:
         Optional limits on ``|v|`` [m/s] and ``|omega|`` [rad/s].
     """
 
-    d: float = 0.1  # [m]
-    v_max: float | None = None
-    omega_max: float | None = None
+    d: float = option(0.1, unit="m", lo=0.0, lo_open=True, doc="offset d of the controlled point (Eq. (2))")
+    v_max: float | None = option(None, kind="float?", unit="m/s", lo=0.0, lo_open=True, doc="limit on |v| (absent: none)")
+    omega_max: float | None = option(None, kind="float?", unit="rad/s", lo=0.0, lo_open=True,
+                                     doc="limit on |omega| (absent: none)")
 
 
 @dataclass(frozen=True)
 class PlannerParams:
-    """Online obstacle correction (Section 2, ref. 30).
+    """``[planner]``: online obstacle correction (Section 2, ref. [30]).
 
     Attributes
     ----------
@@ -160,13 +185,13 @@ class PlannerParams:
         The corrected desired path keeps this distance from the rectangle [m].
     """
 
-    sensing_range: float = 0.95  # [m]
-    clearance: float = 1.0  # [m]
+    sensing_range: float = option(0.95, unit="m", lo=0.0, doc="a robot detects a rectangle within this distance")
+    clearance: float = option(1.0, unit="m", lo=0.0, doc="the corrected desired path keeps this distance")
 
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Which plant integrates Eq. (1) (Section 2).
+    """``[plant]``: which plant integrates Eq. (1) (Section 2).
 
     Attributes
     ----------
@@ -176,8 +201,8 @@ class PlantParams:
         Plant integration step [s], at most 1 ms.
     """
 
-    kind: str = "kinematic"
-    step: float = 1e-3  # [s]
+    kind: str = option("kinematic", choices=("kinematic", "mujoco"), doc="exact unicycle or MuJoCo physics")
+    step: float = option(1e-3, unit="s", lo=0.0, lo_open=True, hi=1e-3, doc="plant integration step, at most 1 ms")
 
 
 @dataclass(frozen=True)
@@ -189,16 +214,20 @@ class PathSpec:
     kind : str
         ``"arc"`` or ``"line"``.
     params : dict
-        The path's remaining keys (see :mod:`reference.planner`).
+        The path's remaining keys (see :mod:`reference.paths`).
     """
 
     kind: str
     params: dict
 
+    def build(self):
+        """The path object, :class:`reference.paths.ArcPath` or :class:`reference.paths.LinePath` (Fig. 3)."""
+        return (ArcPath if self.kind == "arc" else LinePath)(**self.params)
+
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole scenario (Section 4): what :func:`reference.simulation.simulate` runs.
+    """A whole scenario (Section 4): what :func:`reference.assemble.run_scenario` runs.
 
     Attributes
     ----------
@@ -207,20 +236,20 @@ class Scenario:
     paths : tuple of PathSpec
         One per robot, in order.
     starts : tuple
-        Per robot ``None`` (start on the desired point, facing along the
-        path) or ``(x, y, theta_rad)`` of the wheel-axis centre.
+        Per robot ``None`` (start on the desired point, facing along the path) or ``(x, y, theta_rad)`` of
+        the wheel-axis centre.
     obstacles : ndarray, shape (n, 4)
         Rectangles ``xmin, ymin, xmax, ymax`` [m].
     outages : tuple of (robot, start, end)
         Link outage windows [s].
-    controller, network, robot, planner, plant : parameter records
+    controller, network, robot, planner, plant : the parsed sections
     fixed_alpha : ndarray, shape (N,)
         Gains of the ``fixed`` controller [1/s].
     fixed_k : ndarray, shape (N, N)
-    mpc : dict
-        The ``[mpc]`` table as written (validated by :mod:`reference.mpc`).
-    baseline : dict
-        The ``[baseline]`` table as written (validated by :mod:`reference.baseline`).
+    mpc : reference.mpc.settings.MPCOptions
+        The ``[mpc]`` table, validated.
+    baseline : reference.baseline.settings.BaselineOptions
+        The ``[baseline]`` table, validated.
     source : str
         Where the scenario came from (file path or ``"<dict>"``).
     """
@@ -237,8 +266,8 @@ class Scenario:
     plant: PlantParams
     fixed_alpha: np.ndarray
     fixed_k: np.ndarray
-    mpc: dict
-    baseline: dict
+    mpc: MPCOptions
+    baseline: BaselineOptions
     source: str = "<dict>"
 
     @property
@@ -247,122 +276,32 @@ class Scenario:
         return len(self.paths)
 
 
-# ----------------------------------------------------------------------------- validation helpers
+#: The sections declared with :func:`reference.options.option`, in file order.
+SECTIONS = {
+    "controller": ControllerParams,
+    "fixed": FixedGains,
+    "network": NetworkParams,
+    "robot": RobotParams,
+    "planner": PlannerParams,
+    "plant": PlantParams,
+}
 
 
-class _Table:
-    """A TOML table being validated: pops keys, and complains about leftovers."""
-
-    def __init__(self, data, where):
-        if not isinstance(data, dict):
-            raise ScenarioError(f"{where}: expected a table, got {type(data).__name__} {data!r}")
-        self.data = dict(data)
-        self.where = where
-        self.known = set()  # every key asked for: the "expected" of an unknown-key message
-
-    def key(self, name):
-        self.known.add(name)
-        return f"{self.where}.{name}" if self.where else name
-
-    def number(self, name, default=None, *, lo=None, hi=None, lo_open=False, required=False, allow_none=False):
-        self.known.add(name)
-        if name not in self.data:
-            if required:
-                raise ScenarioError(f"{self.key(name)}: required key missing (expected a number)")
-            return default
-        v = self.data.pop(name)
-        if allow_none and v is None:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ScenarioError(f"{self.key(name)}: expected a number, got {type(v).__name__} {v!r}")
-        v = float(v)
-        if not math.isfinite(v):
-            raise ScenarioError(f"{self.key(name)}: expected a finite number, got {v}")
-        if lo is not None and (v <= lo if lo_open else v < lo):
-            raise ScenarioError(f"{self.key(name)}: expected {'>' if lo_open else '>='} {lo}, got {v}")
-        if hi is not None and v > hi:
-            raise ScenarioError(f"{self.key(name)}: expected <= {hi}, got {v}")
-        return v
-
-    def integer(self, name, default=None, *, lo=None):
-        self.known.add(name)
-        if name not in self.data:
-            return default
-        v = self.data.pop(name)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(f"{self.key(name)}: expected an integer, got {type(v).__name__} {v!r}")
-        if lo is not None and v < lo:
-            raise ScenarioError(f"{self.key(name)}: expected >= {lo}, got {v}")
-        return v
-
-    def string(self, name, default=None, *, choices=None, required=False):
-        self.known.add(name)
-        if name not in self.data:
-            if required:
-                raise ScenarioError(f"{self.key(name)}: required key missing (expected one of {choices})")
-            return default
-        v = self.data.pop(name)
-        if not isinstance(v, str):
-            raise ScenarioError(f"{self.key(name)}: expected a string, got {type(v).__name__} {v!r}")
-        if choices is not None and v not in choices:
-            raise ScenarioError(f"{self.key(name)}: expected one of {', '.join(map(repr, choices))}, got {v!r}")
-        return v
-
-    def vector(self, name, length=None, default=None, *, required=False):
-        self.known.add(name)
-        if name not in self.data:
-            if required:
-                raise ScenarioError(f"{self.key(name)}: required key missing (expected a list of {length} numbers)")
-            return default
-        v = self.data.pop(name)
-        if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-            raise ScenarioError(f"{self.key(name)}: expected a list of numbers, got {v!r}")
-        if length is not None and len(v) != length:
-            raise ScenarioError(f"{self.key(name)}: expected {length} numbers, got {len(v)}: {v!r}")
-        arr = np.asarray(v, dtype=float)
-        if not np.all(np.isfinite(arr)):
-            raise ScenarioError(f"{self.key(name)}: expected finite numbers, got {v!r}")
-        return arr
-
-    def table(self, name):
-        v = self.data.pop(name, {})
-        return _Table(v, self.key(name))
-
-    def raw(self, name, default=None):
-        self.known.add(name)
-        return self.data.pop(name, default)
-
-    def done(self):
-        if self.data:
-            keys = ", ".join(sorted(self.data))
-            raise ScenarioError(
-                f"{self.where or 'top level'}: unknown key(s) {keys} (expected only {', '.join(sorted(self.known)) or 'no keys'})"
-            )
+# ----------------------------------------------------------------------------- parsing
 
 
-def _delay_model(value, where):
-    """Validate a delay model table ``{kind = ...}`` (Fig. 2); returns a plain dict."""
-    t = _Table(value, where)
-    kind = t.string("kind", required=True, choices=("constant", "uniform", "trace"))
-    if kind == "constant":
-        out = {"kind": kind, "value": t.number("value", required=True, lo=0.0)}
-    elif kind == "uniform":
-        lo = t.number("low", required=True, lo=0.0)
-        hi = t.number("high", required=True, lo=0.0)
-        if hi < lo:
-            raise ScenarioError(f"{where}.high: expected >= low = {lo}, got {hi}")
-        out = {"kind": kind, "low": lo, "high": hi}
-    else:
-        trace = t.vector("values", required=True)
-        if trace.size == 0 or np.any(trace < 0):
-            raise ScenarioError(f"{where}.values: expected a non-empty list of delays >= 0 [s], got {trace.tolist()}")
-        out = {"kind": kind, "values": trace.tolist()}
-    t.done()
-    return out
+def _section(top, name):
+    """Parse section ``name`` of the top-level table into its dataclass (renamed keys explained)."""
+    t = top.table(name)
+    for old, new in RENAMED.items():
+        sec, key = old.split(".")
+        if sec == name and key in t.data:
+            raise ScenarioError(f"{old}: renamed to {sec}.{new} (the paper's symbol); got {key} = {t.data[key]!r}")
+    return parse_section(SECTIONS[name], t.data, name)
 
 
 def _path(value, where):
-    t = _Table(value, where)
+    t = Table(value, where)
     kind = t.string("kind", required=True, choices=("arc", "line"))
     if kind == "arc":
         params = {
@@ -379,40 +318,79 @@ def _path(value, where):
             "duration": t.number("duration", required=True, lo=0.0, lo_open=True),
         }
     t.done()
+    spec = PathSpec(kind, params)
     try:
-        (ArcPath if kind == "arc" else LinePath)(**params)
+        spec.build()
     except ReferenceError_ as exc:
         raise ScenarioError(f"{where}: invalid {kind} path ({exc})") from None
-    return PathSpec(kind, params)
+    return spec
 
 
-def _is_number(x):
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _gains(t, n):
-    a = t.raw("alpha", -5.0)
-    k = t.raw("k", -1.0)
-    if isinstance(a, (int, float)) and not isinstance(a, bool):
+def _gains(fixed, n):
+    """The ``[fixed]`` gains as arrays of the robot count (Eq. (8))."""
+    a, k = fixed.alpha, fixed.k
+    if is_number(a):
         alpha = np.full(n, float(a))
-    elif isinstance(a, list) and len(a) == n and all(_is_number(x) for x in a):
+    elif isinstance(a, list) and len(a) == n and all(is_number(x) for x in a):
         alpha = np.asarray(a, float)
     else:
-        raise ScenarioError(f"{t.key('alpha')}: expected a number or a list of {n} numbers, got {a!r}")
-    if isinstance(k, (int, float)) and not isinstance(k, bool):
+        raise ScenarioError(f"fixed.alpha: expected a number or a list of {n} numbers, got {a!r}")
+    if is_number(k):
         kk = np.full((n, n), float(k))
-    elif isinstance(k, list) and len(k) == n and all(isinstance(r, list) and len(r) == n and all(map(_is_number, r)) for r in k):
+    elif isinstance(k, list) and len(k) == n and all(isinstance(r, list) and len(r) == n and all(map(is_number, r)) for r in k):
         kk = np.asarray(k, float)
     else:
-        raise ScenarioError(f"{t.key('k')}: expected a number or a {n} x {n} list of lists of numbers, got {k!r}")
+        raise ScenarioError(f"fixed.k: expected a number or a {n} x {n} list of lists of numbers, got {k!r}")
     if not (np.all(np.isfinite(alpha)) and np.all(np.isfinite(kk))):
-        raise ScenarioError(f"{t.where}: expected finite gains, got alpha={alpha.tolist()}, k={kk.tolist()}")
+        raise ScenarioError(f"fixed: expected finite gains, got alpha={alpha.tolist()}, k={kk.tolist()}")
     np.fill_diagonal(kk, 0.0)
-    t.done()
     return alpha, kk
 
 
-# ----------------------------------------------------------------------------- public entry points
+def _robots(top):
+    robots = top.raw("robots")
+    if not isinstance(robots, list) or not robots:
+        raise ScenarioError(f"robots: expected at least one [[robots]] table, got {robots!r}")
+    paths, starts = [], []
+    for i, r in enumerate(robots):
+        rt = Table(r, f"robots[{i}]")
+        if "path" not in rt.data:
+            raise ScenarioError(f"robots[{i}].path: required key missing (expected an arc or line table)")
+        paths.append(_path(rt.raw("path"), f"robots[{i}].path"))
+        s = rt.vector("start", 3)
+        starts.append(None if s is None else (float(s[0]), float(s[1]), math.radians(float(s[2]))))
+        rt.done()
+    return tuple(paths), tuple(starts)
+
+
+def _obstacles(top):
+    obstacles = []
+    for i, o in enumerate(top.raw("obstacles", [])):
+        ot = Table(o, f"obstacles[{i}]")
+        rect = ot.vector("rect", 4, required=True)
+        if not (rect[2] > rect[0] and rect[3] > rect[1]):
+            raise ScenarioError(
+                f"obstacles[{i}].rect: expected [xmin, ymin, xmax, ymax] with xmax > xmin and ymax > ymin, got {rect.tolist()}"
+            )
+        obstacles.append(rect)
+        ot.done()
+    return np.asarray(obstacles, float).reshape(-1, 4)
+
+
+def _outages(top, n):
+    outages = []
+    for i, o in enumerate(top.raw("outages", [])):
+        ot = Table(o, f"outages[{i}]")
+        r = ot.integer("robot", None, lo=0)
+        if r is None or r >= n:
+            raise ScenarioError(f"outages[{i}].robot: expected a robot index in 0..{n - 1}, got {r!r}")
+        s = ot.number("start", required=True, lo=0.0)
+        e = ot.number("end", required=True, lo=0.0)
+        if e < s:
+            raise ScenarioError(f"outages[{i}].end: expected >= start = {s}, got {e}")
+        outages.append((r, s, e))
+        ot.done()
+    return tuple(outages)
 
 
 def scenario_from_dict(data, source="<dict>"):
@@ -429,122 +407,28 @@ def scenario_from_dict(data, source="<dict>"):
     -------
     Scenario
     """
-    top = _Table(data, "")
+    top = Table(data, "")
     duration = top.number("duration", 20.0, lo=0.0, lo_open=True)
-
-    c = top.table("controller")
-    controller = ControllerParams(
-        sampling=c.number("sampling", 0.01, lo=0.0, lo_open=True),
-        lam=c.number("lambda", -10.0),
-        horizon=c.number("horizon", 0.1, lo=0.0, lo_open=True),
-        q_weight=c.number("q_weight", 1.0, lo=0.0, lo_open=True),
-        rc1=c.number("rc1", 0.9, lo=0.0),
-        rc2=c.number("rc2", 0.75, lo=0.0),
-    )
-    c.done()
-    if controller.lam >= 0:
-        raise ScenarioError(f"controller.lambda: expected < 0 [1/s] (Lambda Hurwitz, Eq. (11)), got {controller.lam}")
-
-    robots = top.raw("robots")
-    if not isinstance(robots, list) or not robots:
-        raise ScenarioError(f"robots: expected at least one [[robots]] table, got {robots!r}")
-    paths, starts = [], []
-    for i, r in enumerate(robots):
-        rt = _Table(r, f"robots[{i}]")
-        if "path" not in rt.data:
-            raise ScenarioError(f"robots[{i}].path: required key missing (expected an arc or line table)")
-        paths.append(_path(rt.raw("path"), f"robots[{i}].path"))
-        s = rt.vector("start", 3)
-        starts.append(None if s is None else (float(s[0]), float(s[1]), math.radians(float(s[2]))))
-        rt.done()
-    n = len(paths)
-
-    f = top.table("fixed")
-    alpha, kk = _gains(f, n)
-
-    nt = top.table("network")
-    bound = nt.number("delay_ca_bound", 0.025, lo=0.0)
-    delay_ac = _delay_model(nt.raw("delay_ac", {"kind": "uniform", "low": 0.02, "high": 0.03}), "network.delay_ac")
-    dca = nt.raw("delay_ca")
-    delay_ca = None if dca is None else _delay_model(dca, "network.delay_ca")
-    network = NetworkParams(
-        delay_ac=delay_ac,
-        delay_ca=delay_ca,
-        delay_ca_bound=bound,
-        loss=nt.number("loss", 0.0, lo=0.0, hi=1.0),
-        seed=nt.integer("seed", 1, lo=0),
-        on_missing=nt.string("on_missing", "zero", choices=("zero", "hold")),
-    )
-    nt.done()
-
-    rb = top.table("robot")
-    robot = RobotParams(
-        d=rb.number("d", 0.1, lo=0.0, lo_open=True),
-        v_max=rb.number("v_max", None, lo=0.0, lo_open=True),
-        omega_max=rb.number("omega_max", None, lo=0.0, lo_open=True),
-    )
-    rb.done()
-
-    pl = top.table("planner")
-    planner = PlannerParams(
-        sensing_range=pl.number("sensing_range", 0.95, lo=0.0),
-        clearance=pl.number("clearance", 1.0, lo=0.0),
-    )
-    pl.done()
-
-    pt = top.table("plant")
-    plant = PlantParams(
-        kind=pt.string("kind", "kinematic", choices=("kinematic", "mujoco")),
-        step=pt.number("step", 1e-3, lo=0.0, lo_open=True, hi=1e-3),
-    )
-    pt.done()
-
-    obstacles = []
-    for i, o in enumerate(top.raw("obstacles", [])):
-        ot = _Table(o, f"obstacles[{i}]")
-        rect = ot.vector("rect", 4, required=True)
-        if not (rect[2] > rect[0] and rect[3] > rect[1]):
-            raise ScenarioError(f"obstacles[{i}].rect: expected [xmin, ymin, xmax, ymax] with xmax > xmin and ymax > ymin, got {rect.tolist()}")
-        obstacles.append(rect)
-        ot.done()
-    obstacles = np.asarray(obstacles, float).reshape(-1, 4)
-
-    outages = []
-    for i, o in enumerate(top.raw("outages", [])):
-        ot = _Table(o, f"outages[{i}]")
-        r = ot.integer("robot", None, lo=0)
-        if r is None or r >= n:
-            raise ScenarioError(f"outages[{i}].robot: expected a robot index in 0..{n - 1}, got {r!r}")
-        s = ot.number("start", required=True, lo=0.0)
-        e = ot.number("end", required=True, lo=0.0)
-        if e < s:
-            raise ScenarioError(f"outages[{i}].end: expected >= start = {s}, got {e}")
-        outages.append((r, s, e))
-        ot.done()
-
-    mpc = top.raw("mpc", {})
-    if not isinstance(mpc, dict):
-        raise ScenarioError(f"mpc: expected a table, got {mpc!r}")
-    baseline = top.raw("baseline", {})
-    if not isinstance(baseline, dict):
-        raise ScenarioError(f"baseline: expected a table, got {baseline!r}")
+    sections = {name: _section(top, name) for name in SECTIONS}
+    paths, starts = _robots(top)
+    alpha, kk = _gains(sections.pop("fixed"), len(paths))
+    obstacles = _obstacles(top)
+    outages = _outages(top, len(paths))
+    mpc = parse_mpc(top.raw("mpc", {}), "mpc")
+    baseline = parse_baseline(top.raw("baseline", {}), "baseline")
     top.done()
     return Scenario(
         duration=duration,
-        paths=tuple(paths),
-        starts=tuple(starts),
+        paths=paths,
+        starts=starts,
         obstacles=obstacles,
-        outages=tuple(outages),
-        controller=controller,
-        network=network,
-        robot=robot,
-        planner=planner,
-        plant=plant,
+        outages=outages,
         fixed_alpha=alpha,
         fixed_k=kk,
-        mpc=dict(mpc),
-        baseline=dict(baseline),
+        mpc=mpc,
+        baseline=baseline,
         source=source,
+        **sections,
     )
 
 
@@ -626,3 +510,72 @@ def permute_scenario(sc, order):
         fixed_alpha=sc.fixed_alpha[order],
         fixed_k=sc.fixed_k[np.ix_(order, order)],
     )
+
+
+# ----------------------------------------------------------------------------- the format's reference
+
+
+def _rows_markdown(rows, extra=None):
+    head = "| key | default | unit | allowed | meaning |" + (" paper setting |" if extra else "")
+    out = [head, "|" + "---|" * (6 if extra else 5)]
+    for i, r in enumerate(rows):
+        cells = [f"`{r.key}`", f"`{_show(r.default)}`", r.unit or "-", r.rule, r.doc]
+        if extra:
+            cells.append(f"`{_show(extra[i].default)}`")
+        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(out)
+
+
+def _show(v):
+    if isinstance(v, DelayModel):
+        return v.describe()
+    if v is None:
+        return "absent"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _first_line(cls):
+    return (cls.__doc__ or "").strip().splitlines()[0].replace("``", "`")
+
+
+def format_reference():
+    """The key-by-key reference of the scenario format of Section 4, generated from the declarations (Markdown).
+
+    ``validation/scenarios/README.md`` is this text; ``python -m validation.scenario_doc`` rewrites it.
+
+    Returns
+    -------
+    str
+    """
+    from .baseline.settings import BaselineOptions as _B
+    from .mpc.settings import PAPER, MPCSettings
+
+    parts = [
+        "# The scenario format",
+        "",
+        "Generated from the option declarations in `reference/scenario.py`, `reference/mpc/settings.py` and",
+        "`reference/baseline/settings.py` by `python -m validation.scenario_doc`; `tests/test_scenario.py` fails",
+        "when this file and the code disagree.  Every section may be left out except `[[robots]]`.  A delay model",
+        'is a table `{ kind = "constant", value = .. }`, `{ kind = "uniform", low = .., high = .. }` or',
+        '`{ kind = "trace", values = [..], mode = "cycle" | "hold" }` [s].',
+        "",
+        "Top level: `duration` (default `20`, s, > 0): simulated time.",
+    ]
+    for name, cls in SECTIONS.items():
+        parts += ["", f"## `[{name}]`", "", _first_line(cls), "", _rows_markdown(describe(cls))]
+    parts += ["", "## `[mpc]`", "", "`setting` (`\"corrected\"` or `\"paper\"`) picks the defaults; every other key overrides one.",
+              "For `paper` the horizon defaults to `[controller] horizon`.", "",
+              _rows_markdown(describe(MPCSettings), extra=describe(MPCSettings, base=PAPER))]
+    parts += ["", "## `[baseline]`", "", _first_line(_B), "", _rows_markdown(describe(_B))]
+    parts += ["", "## `[[robots]]`, `[[obstacles]]`, `[[outages]]`", "",
+              '- `[[robots]]`: `path = { kind = "arc", center = [x, y], radius, start_deg, end_deg, duration }` or',
+              '  `{ kind = "line", start = [x, y], end = [x, y], duration }` [m, deg, s]; optional `start = [x, y, theta_deg]`,',
+              "  the pose of the wheel-axis centre (default: the offset point on the desired point, facing along the path).",
+              "- `[[obstacles]]`: `rect = [xmin, ymin, xmax, ymax]` [m].",
+              "- `[[outages]]`: `robot` (0-based), `start`, `end` [s]: the robot's link is down in `[start, end)` (Eq. (11)).",
+              ""]
+    return "\n".join(parts)

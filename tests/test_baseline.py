@@ -7,7 +7,7 @@ at ``tau -> 0``, and the delay margin of ``s = lam + kappa e^{-s tau}``.
 """
 
 import math
-from types import SimpleNamespace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,10 +16,11 @@ from hypothesis import strategies as st
 from scipy.special import lambertw
 
 from reference import ParameterError, ScenarioError, ShapeError, SolverError, UnstableLambdaError
+from reference.assemble import make_controller
 from reference.baseline import (
+    BaselineOptions,
     LkCertificate,
     LmiSettings,
-    baseline_controller,
     certified_decay_rate,
     characteristic_roots,
     check_lmi_delay_dependent,
@@ -27,12 +28,17 @@ from reference.baseline import (
     exact_decay_rate,
     lambert_roots,
     lk_analysis,
+    design_for,
     pade_rightmost_poles,
+    parse_baseline,
+    resolve_options,
     synthesize,
     verify_certificate,
 )
+from reference.scenario import load_scenario
 
 LAM, TAU, N = -10.0, 0.05, 3  # Section 4 of the paper
+PAPER = Path(__file__).resolve().parents[1] / "validation" / "scenarios" / "paper.toml"
 BRANCHES = (-2, -1, 0, 1, 2)
 
 lams = st.floats(-30.0, -0.1)
@@ -341,21 +347,62 @@ def test_bad_input_raises_specific_errors():
         lk_analysis(LAM, np.eye(N), TAU, -1.0)
 
 
-def _scenario(table):
-    return SimpleNamespace(controller=SimpleNamespace(lam=LAM), n_robots=N, baseline=table)
+# ---------------------------------------------------------------------------
+# the [baseline] table and the controller of a scenario
+# ---------------------------------------------------------------------------
 
 
-def test_baseline_controller_runs_the_synthesized_gains_of_eq8():
-    fast = LmiSettings(eps_grid=(10.0,), golden_steps=0)
-    ctrl = baseline_controller(_scenario({"tau": 0.1, "k_max": 5.0}), settings=fast)
-    d = ctrl.design
-    assert ctrl.name == "baseline" and d.tau == 0.1 and d.k_max == 5.0
-    np.testing.assert_allclose(ctrl.K, d.K, atol=1e-12)
-    assert 0 < d.certified_decay <= exact_decay_rate(np.full(N, LAM), d.K, 0.1, method="spectral")
+def test_baseline_table_is_parsed_into_options_with_the_default_design():
+    assert parse_baseline({}) == parse_baseline(None) == BaselineOptions()
+    assert BaselineOptions() == BaselineOptions("delay_dependent", 10.0, 0.05)
+    opts = parse_baseline({"method": "delay_independent", "k_max": 5, "tau": 0})
+    assert opts == BaselineOptions("delay_independent", 5.0, 0.0)
+    assert isinstance(opts.k_max, float) and isinstance(opts.tau, float)
 
 
-def test_baseline_controller_rejects_unknown_table_keys_and_options():
-    with pytest.raises(ScenarioError, match="baseline.kmax"):
-        baseline_controller(_scenario({"kmax": 5.0}))
+@pytest.mark.parametrize(
+    "table,key",
+    [
+        ({"kmax": 5.0}, "kmax"),
+        ({"method": "wirtinger"}, "baseline.method"),
+        ({"method": 1}, "baseline.method"),
+        ({"k_max": 0.0}, "baseline.k_max"),
+        ({"k_max": "10"}, "baseline.k_max"),
+        ({"tau": -0.01}, "baseline.tau"),
+        ({"tau": float("nan")}, "baseline.tau"),
+    ],
+)
+def test_baseline_table_rejects_unknown_keys_and_bad_values(table, key):
+    with pytest.raises(ScenarioError, match=key):
+        parse_baseline(table)
+
+
+def test_keyword_overrides_follow_the_table_rules():
+    base = BaselineOptions()
+    assert resolve_options(base, tau=0.1) == BaselineOptions(tau=0.1)
+    assert resolve_options(None) == base
     with pytest.raises(ParameterError, match="gain"):
-        baseline_controller(_scenario({}), gain=1.0)
+        resolve_options(base, gain=1.0)
+    with pytest.raises(ParameterError, match="k_max"):
+        resolve_options(base, k_max=-1.0)
+    with pytest.raises(ParameterError, match="BaselineOptions"):
+        resolve_options({"tau": 0.1})
+
+
+def test_design_for_uses_the_table_delay_and_gain_bound():
+    fast = LmiSettings(eps_grid=(10.0,), golden_steps=0)
+    d = design_for(parse_baseline({"tau": 0.1, "k_max": 5.0}), LAM, N, settings=fast)
+    assert d.tau == 0.1 and d.k_max == 5.0 and d.method == "delay_dependent"
+    assert np.linalg.norm(d.K, 2) <= 5.0 * (1 + 1e-6)
+    assert 0 < d.certified_decay <= exact_decay_rate(np.full(N, LAM), d.K, 0.1, method="spectral")
+    same = design_for(BaselineOptions(), LAM, N, settings=fast, tau=0.1, k_max=5.0)
+    np.testing.assert_array_equal(same.K, d.K)
+
+
+def test_baseline_controller_of_the_paper_scenario_runs_the_default_design_gains_of_eq8(default_design):
+    sc = load_scenario(PAPER)
+    assert sc.baseline == BaselineOptions()
+    ctrl = make_controller("baseline", sc)
+    assert ctrl.name == "baseline"
+    np.testing.assert_array_equal(ctrl.design.K, default_design.K)  # scenario defaults = synthesize() defaults
+    np.testing.assert_allclose(ctrl.K, default_design.K, atol=1e-12)  # K rebuilt from (alpha, k) by Eq. (14)

@@ -1,4 +1,4 @@
-"""Smoke tests of the MPC benchmark (issue 4): the CasADi model is the MPCProblem of Eqs. (21)-(25); the machinery runs.
+"""Smoke tests of the MPC benchmark: the CasADi model is the MPCProblem of Eqs. (21)-(25); the machinery runs.
 
 Skipped without the optional ``bench`` extra (casadi).
 """
@@ -13,14 +13,14 @@ from benchmarks.casadi_mpc import CasadiMPC, compare  # noqa: E402
 from reference.error_dynamics import zoh_discretize  # noqa: E402
 from reference.mpc import MPCProblem, Predictor  # noqa: E402
 from reference.scenario import scenario_from_dict  # noqa: E402
-from reference.simulation import build_planner  # noqa: E402
+from reference.assemble import build_planner  # noqa: E402
 
 
-def _problem(lam, tau_act, mm, gamma, seed=0):
+def _problem(lam, tau_ca_bar, mm, gamma, seed=0):
     """A hand-built problem: 3 robots, 2 gain blocks, pairs near Rc1, robot 2 inside a rectangle."""
     rng = np.random.default_rng(seed)
     n, H = 3, 14
-    model = zoh_discretize(lam, 0.01, tau_act, n)
+    model = zoh_discretize(lam, 0.01, tau_ca_bar, n)
     bt = np.minimum(np.arange(H) // 6, 1)
     bt[-1] = -1  # a tick with zero gains
     params = [(b, i, i) for b in range(2) for i in range(n)] + [(b, 0, 1) for b in range(2)] + [(b, 1, 0) for b in range(2)]
@@ -39,15 +39,15 @@ def _problem(lam, tau_act, mm, gamma, seed=0):
 
 
 @pytest.mark.parametrize(
-    "lam, tau_act, mm, gamma",
+    "lam, tau_ca_bar, mm, gamma",
     [(-10.0, 0.025, 3, 0.3), (np.array([-10.0, -6.0, -12.0]), 0.02, 1, None), (-10.0, 0.0, 0, 0.1)],
 )
-def test_casadi_model_is_the_mpc_problem(lam, tau_act, mm, gamma):
+def test_casadi_model_is_the_mpc_problem(lam, tau_ca_bar, mm, gamma):
     """Cost, gradient, selected constraints (Eqs. (23)-(25)) and Jacobian agree to rounding: the problems are identical."""
-    prob, x0, rng = _problem(lam, tau_act, mm, gamma)
+    prob, x0, rng = _problem(lam, tau_ca_bar, mm, gamma)
     points = [x0, np.zeros_like(x0), x0 + rng.normal(scale=0.3, size=x0.shape)]
     d = compare(prob, 40.0, points)
-    # ticks 1..m are fixed by the inputs in flight and left out of the selection (reference.mpc)
+    # ticks 1..m are fixed by the inputs in flight and left out of the selection (reference.mpc.problem)
     assert d["n_cons"] == (prob.pred.H - prob.pred.m) * (len(prob.pairs) + 3 * 2) + (0 if gamma is None else 3)
     assert d["cost_rel"] < 1e-9 and d["cons"] < 1e-9
     assert d["grad"] < 1e-9 * (1 + abs(prob.cost(x0)[0])) and d["jac"] < 1e-9

@@ -42,19 +42,19 @@ LAM, TAU, DELTA = -10.0, 0.05, 0.01
 big_L = st.floats(1.05, 200.0, allow_nan=False, allow_infinity=False)
 
 
-def lhs15(L, delta):
+def lhs15(lam_norm, delta):
     """Left side of Eq. (15) exactly as printed."""
-    return (math.exp(-2 * L * delta) + math.exp(2 * L * delta)) / (2 * L)
+    return (math.exp(-2 * lam_norm * delta) + math.exp(2 * lam_norm * delta)) / (2 * lam_norm)
 
 
-def B_raw(L, sigma, tau):
+def B_raw(lam_norm, sigma, tau):
     """The appendix's final bound, as printed: (e^{-2L(sigma - tau)} + e^{2L sigma}) / (2L)."""
-    return (math.exp(-2 * L * (sigma - tau)) + math.exp(2 * L * sigma)) / (2 * L)
+    return (math.exp(-2 * lam_norm * (sigma - tau)) + math.exp(2 * lam_norm * sigma)) / (2 * lam_norm)
 
 
-def bracket(mu, qmax, L, sigma, tau):
+def bracket(mu, qmax, lam_norm, sigma, tau):
     """The bracket of the proof of Theorem 1: lambda_max(Q) sigma + mu (B - 1)."""
-    return qmax * sigma + mu * (B_raw(L, sigma, tau) - 1)
+    return qmax * sigma + mu * (B_raw(lam_norm, sigma, tau) - 1)
 
 
 def bisect(f, lo, hi, iters=200):
@@ -81,23 +81,23 @@ def test_eq15_paper_numbers_largest_delta_for_lambda_minus_10():
 @given(big_L)
 @example(10.0)
 @example(1.05)
-def test_eq15_closed_form_matches_bisection_of_the_raw_inequality(L):
-    d_star = bisect(lambda d: lhs15(L, d) - 1, 0.0, 50.0 / L)
-    assert max_sampling_interval(-L) == pytest.approx(d_star, rel=1e-9)
-    assert eq15(-L, d_star * (1 - 1e-6)).holds
-    assert not eq15(-L, d_star * (1 + 1e-6)).holds
+def test_eq15_closed_form_matches_bisection_of_the_raw_inequality(lam_norm):
+    d_star = bisect(lambda d: lhs15(lam_norm, d) - 1, 0.0, 50.0 / lam_norm)
+    assert max_sampling_interval(-lam_norm) == pytest.approx(d_star, rel=1e-9)
+    assert eq15(-lam_norm, d_star * (1 - 1e-6)).holds
+    assert not eq15(-lam_norm, d_star * (1 + 1e-6)).holds
 
 
 @given(st.floats(0.01, 1.0))
-def test_eq15_has_no_solution_when_lambda_norm_at_most_one(L):
+def test_eq15_has_no_solution_when_lambda_norm_at_most_one(lam_norm):
     # cosh(2 L delta) / L >= 1 / L >= 1: brute-force scan finds no admissible delta either.
-    assert not any(lhs15(L, d) < 1 for d in np.linspace(1e-6, 5.0, 400))
-    assert not eq15(-L, 1e-3).holds
+    assert not any(lhs15(lam_norm, d) < 1 for d in np.linspace(1e-6, 5.0, 400))
+    assert not eq15(-lam_norm, 1e-3).holds
     with pytest.raises(ConditionError, match="Eq. \\(15\\) needs"):
-        max_sampling_interval(-L)
+        max_sampling_interval(-lam_norm)
     with pytest.raises(ConditionError, match="Eq. \\(29\\) has no solution"):
-        max_delay(-L, 1e-3)
-    assert not eq29(1e9, -L, 1.0, 1e-3, 0.0).holds
+        max_delay(-lam_norm, 1e-3)
+    assert not eq29(1e9, -lam_norm, 1.0, 1e-3, 0.0).holds
 
 
 def test_eq15_uses_the_spectral_norm_of_lambda():
@@ -130,31 +130,31 @@ def test_eq29_paper_point_numbers():
 @st.composite
 def feasible_points(draw):
     """(L, qmax, delta, tau) with the denominator of Eq. (29) positive."""
-    L = draw(big_L)
-    assume(2 * L > 1.2)
-    delta = draw(st.floats(1e-4, 1.0)) * math.acosh(L) / (2 * L)
-    assume(lhs15(L, delta) < 1 - 1e-6)
-    tau_sup = delta + math.log(2 * L - math.exp(2 * L * delta)) / (2 * L)
+    lam_norm = draw(big_L)
+    assume(2 * lam_norm > 1.2)
+    delta = draw(st.floats(1e-4, 1.0)) * math.acosh(lam_norm) / (2 * lam_norm)
+    assume(lhs15(lam_norm, delta) < 1 - 1e-6)
+    tau_sup = delta + math.log(2 * lam_norm - math.exp(2 * lam_norm * delta)) / (2 * lam_norm)
     tau = draw(st.floats(0.0, 0.999)) * tau_sup
     qmax = draw(st.floats(0.01, 10.0))
-    return L, qmax, delta, tau
+    return lam_norm, qmax, delta, tau
 
 
 @given(feasible_points())
 @example((10.0, 1.0, DELTA, TAU))
 def test_eq29_bound_is_the_root_of_the_appendix_bracket_at_sigma_delta(pt):
     # mu_min solves lambda_max(Q) delta + mu (B(delta, tau) - 1) = 0 (found by brentq on the raw bracket).
-    L, qmax, delta, tau = pt
-    f = lambda mu: bracket(mu, qmax, L, delta, tau)  # noqa: E731
+    lam_norm, qmax, delta, tau = pt
+    f = lambda mu: bracket(mu, qmax, lam_norm, delta, tau)  # noqa: E731
     hi = 1.0
     while f(hi) > 0:
         hi *= 2
     root = brentq(f, 0.0, hi, xtol=1e-300, rtol=1e-13)
-    mu_min = mu_lower_bound(-L, qmax, delta, tau)
+    mu_min = mu_lower_bound(-lam_norm, qmax, delta, tau)
     assert mu_min == pytest.approx(root, rel=1e-9)
-    assert descent_coefficient(mu_min * (1 + 1e-6), -L, qmax, delta, tau) < 0
-    assert eq29(mu_min * (1 + 1e-6), -L, qmax, delta, tau).holds
-    assert not eq29(mu_min * (1 - 1e-6), -L, qmax, delta, tau).holds
+    assert descent_coefficient(mu_min * (1 + 1e-6), -lam_norm, qmax, delta, tau) < 0
+    assert eq29(mu_min * (1 + 1e-6), -lam_norm, qmax, delta, tau).holds
+    assert not eq29(mu_min * (1 - 1e-6), -lam_norm, qmax, delta, tau).holds
 
 
 def test_appendix_form_of_eq29_does_not_make_the_bracket_negative():
@@ -168,9 +168,9 @@ def test_appendix_form_of_eq29_does_not_make_the_bracket_negative():
 
 @given(feasible_points())
 def test_eq15_is_eq29_denominator_at_zero_delay(pt):
-    L, qmax, delta, _ = pt
-    assert appendix_integral_bound(-L, delta, 0.0) == pytest.approx(lhs15(L, delta), rel=1e-12)
-    assert mu_lower_bound(-L, qmax, delta, 0.0) == pytest.approx(qmax * delta / (1 - lhs15(L, delta)), rel=1e-9)
+    lam_norm, qmax, delta, _ = pt
+    assert appendix_integral_bound(-lam_norm, delta, 0.0) == pytest.approx(lhs15(lam_norm, delta), rel=1e-12)
+    assert mu_lower_bound(-lam_norm, qmax, delta, 0.0) == pytest.approx(qmax * delta / (1 - lhs15(lam_norm, delta)), rel=1e-9)
 
 
 def test_eq15_necessary_but_not_sufficient_for_eq29():
@@ -198,20 +198,20 @@ def test_largest_delay_paper_numbers():
 
 @given(big_L, st.floats(0.001, 0.999))
 @example(10.0, DELTA / max_sampling_interval(LAM))
-def test_largest_delay_matches_bisection_on_eq29_denominator(L, frac):
-    delta = frac * math.acosh(L) / (2 * L)
-    assume(lhs15(L, delta) < 1 - 1e-9)
-    t_star = bisect(lambda t: B_raw(L, delta, t) - 1, 0.0, delta + 10.0 / L)
-    assert max_delay(-L, delta) == pytest.approx(t_star, rel=1e-9, abs=1e-12)
-    mu_lower_bound(-L, 1.0, delta, t_star * (1 - 1e-7))  # feasible
+def test_largest_delay_matches_bisection_on_eq29_denominator(lam_norm, frac):
+    delta = frac * math.acosh(lam_norm) / (2 * lam_norm)
+    assume(lhs15(lam_norm, delta) < 1 - 1e-9)
+    t_star = bisect(lambda t: B_raw(lam_norm, delta, t) - 1, 0.0, delta + 10.0 / lam_norm)
+    assert max_delay(-lam_norm, delta) == pytest.approx(t_star, rel=1e-9, abs=1e-12)
+    mu_lower_bound(-lam_norm, 1.0, delta, t_star * (1 - 1e-7))  # feasible
     with pytest.raises(ConditionError):
-        mu_lower_bound(-L, 1.0, delta, t_star * (1 + 1e-7) + 1e-12)
+        mu_lower_bound(-lam_norm, 1.0, delta, t_star * (1 + 1e-7) + 1e-12)
 
 
 @given(big_L, st.floats(1.0001, 3.0))
-def test_no_delay_allowed_beyond_eq15_limit(L, factor):
+def test_no_delay_allowed_beyond_eq15_limit(lam_norm, factor):
     with pytest.raises(ConditionError, match="Eq. \\(15\\) fails"):
-        max_delay(-L, factor * math.acosh(L) / (2 * L))
+        max_delay(-lam_norm, factor * math.acosh(lam_norm) / (2 * lam_norm))
 
 
 @settings(max_examples=30)
@@ -221,13 +221,13 @@ def test_no_delay_allowed_beyond_eq15_limit(L, factor):
 def test_eq29_covers_every_sigma_below_the_all_sigma_delay_limit(pt):
     # Scan sigma in (0, delta]: with mu just above Eq. (29) the bracket is negative everywhere
     # iff tau < ln(2L - 1) / (2L) as well (max_delay_all_sigma).
-    L, qmax, delta, tau = pt
-    mu = mu_lower_bound(-L, qmax, delta, tau) * (1 + 1e-9) + 1e-300
+    lam_norm, qmax, delta, tau = pt
+    mu = mu_lower_bound(-lam_norm, qmax, delta, tau) * (1 + 1e-9) + 1e-300
     sigmas = delta * np.logspace(-9, 0, 200)
-    worst = max(bracket(mu, qmax, L, s, tau) for s in sigmas)
-    if tau < max_delay_all_sigma(-L, delta) * (1 - 1e-6):
+    worst = max(bracket(mu, qmax, lam_norm, s, tau) for s in sigmas)
+    if tau < max_delay_all_sigma(-lam_norm, delta) * (1 - 1e-6):
         assert worst <= 1e-12 * max(1.0, mu)
-    elif tau > math.log(2 * L - 1) / (2 * L) * (1 + 1e-6):
+    elif tau > math.log(2 * lam_norm - 1) / (2 * lam_norm) * (1 + 1e-6):
         assert worst > 0
 
 
@@ -252,9 +252,9 @@ def test_eq29_met_but_proof_fails_for_small_sigma_counterexample():
 def test_appendix_bound_is_a_true_upper_bound_of_the_integral(lam, frac, tau):
     # Numeric quadrature of int_{sigma + Tp - tau}^{sigma + Tp} ||e^{Lambda (s - Tp)}||_2^2 ds (t_i = 0)
     # with scipy's expm, for sigma in (0, delta].
-    L = np.abs(lam).max()
-    assume(L > 1.0)
-    delta = frac * math.acosh(L) / (2 * L)
+    lam_norm = np.abs(lam).max()
+    assume(lam_norm > 1.0)
+    delta = frac * math.acosh(lam_norm) / (2 * lam_norm)
     A = np.diag(lam)
     Tp = 0.1
     for sigma in (delta * 1e-3, delta / 2, delta):
@@ -263,16 +263,16 @@ def test_appendix_bound_is_a_true_upper_bound_of_the_integral(lam, frac, tau):
         B = appendix_integral_bound(lam, sigma, tau)
         assert integral <= B * (1 + 1e-9) + 1e-13
         if sigma < tau:  # the bound before the '-2' terms are dropped is valid, and tighter
-            tighter = (math.exp(-2 * L * (sigma - tau)) + math.exp(2 * L * sigma) - 2) / (2 * L)
+            tighter = (math.exp(-2 * lam_norm * (sigma - tau)) + math.exp(2 * lam_norm * sigma) - 2) / (2 * lam_norm)
             assert integral <= tighter * (1 + 1e-9) + 1e-13
             assert tighter < B
 
 
 def test_appendix_integral_closed_form_for_lambda_minus_10_identity():
     # For Lambda = -L I the integral is exactly (e^{-2L(sigma - tau)} - e^{-2L sigma}) / (2L).
-    L, sigma = 10.0, DELTA
-    exact = (math.exp(-2 * L * (sigma - TAU)) - math.exp(-2 * L * sigma)) / (2 * L)
-    integral, _ = quad(lambda r: np.linalg.norm(expm(-L * np.eye(2) * r), 2) ** 2, sigma - TAU, sigma)
+    lam_norm, sigma = 10.0, DELTA
+    exact = (math.exp(-2 * lam_norm * (sigma - TAU)) - math.exp(-2 * lam_norm * sigma)) / (2 * lam_norm)
+    integral, _ = quad(lambda r: np.linalg.norm(expm(-lam_norm * np.eye(2) * r), 2) ** 2, sigma - TAU, sigma)
     assert integral == pytest.approx(exact, rel=1e-10)
     assert exact == pytest.approx(0.07034, abs=1e-5)
     assert appendix_integral_bound(LAM, sigma, TAU) == pytest.approx(0.17235, abs=1e-5)  # loose by 2.45x
@@ -363,16 +363,16 @@ def test_validation_conditions_main_writes_the_numbers(tmp_path):
     m = main(tmp_path, quick=True)
     assert (tmp_path / "conditions.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "conditions.json").read_text())
-    L = 10.0
-    assert saved["delta_max_eq15"] == pytest.approx(bisect(lambda d: lhs15(L, d) - 1, 0, 1), rel=1e-9)
-    assert m["tau_max_eq29"] == pytest.approx(bisect(lambda t: B_raw(L, DELTA, t) - 1, 0, 1), rel=1e-9)
+    lam_norm = 10.0
+    assert saved["delta_max_eq15"] == pytest.approx(bisect(lambda d: lhs15(lam_norm, d) - 1, 0, 1), rel=1e-9)
+    assert m["tau_max_eq29"] == pytest.approx(bisect(lambda t: B_raw(lam_norm, DELTA, t) - 1, 0, 1), rel=1e-9)
     assert m["tau_max_all_sigma"] == pytest.approx(math.log(19) / 20)
     for row in saved["mu_table_at_tau"]:
         d = row["delta"]
-        assert row["mu_min_eq29"] == pytest.approx(d / (1 - B_raw(L, d, TAU)), rel=1e-9)
-        assert row["mu_min_appendix"] == pytest.approx(d / ((1 - 1 / (2 * L)) * 2 * L * B_raw(L, d, TAU)), rel=1e-9)
+        assert row["mu_min_eq29"] == pytest.approx(d / (1 - B_raw(lam_norm, d, TAU)), rel=1e-9)
+        assert row["mu_min_appendix"] == pytest.approx(d / ((1 - 1 / (2 * lam_norm)) * 2 * lam_norm * B_raw(lam_norm, d, TAU)), rel=1e-9)
     assert [r["delta"] for r in saved["mu_table_at_tau"]] == [0.001, 0.005, 0.01, 0.02, 0.05, 0.1]
-    assert saved["mu_min_eq29_at_paper_point"] == pytest.approx(0.01 / (1 - B_raw(L, DELTA, TAU)))
+    assert saved["mu_min_eq29_at_paper_point"] == pytest.approx(0.01 / (1 - B_raw(lam_norm, DELTA, TAU)))
     # the largest tau_max over delta: d/d delta [delta + ln(2L - e^{2L delta})/(2L)] = 0 at e^{2L delta} = L
     assert m["largest_tau_max"] == pytest.approx(max(
-        d + math.log(2 * L - math.exp(2 * L * d)) / (2 * L) for d in np.linspace(1e-4, 0.149, 20001)), rel=1e-6)
+        d + math.log(2 * lam_norm - math.exp(2 * lam_norm * d)) / (2 * lam_norm) for d in np.linspace(1e-4, 0.149, 20001)), rel=1e-6)

@@ -1,4 +1,4 @@
-"""Tests of the constraints in error coordinates, Eqs. (16)-(20), (23)-(28)."""
+"""Tests of the constraints in error coordinates, Eqs. (16)-(20), (23)-(28), and of the rows the MPC evaluates."""
 
 import itertools
 
@@ -10,20 +10,20 @@ from hypothesis.extra.numpy import arrays
 
 from reference import NonFiniteError, ParameterError, ShapeError
 from reference.constraints import (
-    _rect_distance_rows,
     gamma_bound,
     obstacle_constraint,
     obstacle_constraint_gradient,
-    obstacle_distance,
-    obstacle_distance_gradient,
     obstacle_gamma_terms,
+    obstacle_rows,
     pair_constraint,
     pair_constraint_gradient,
     pair_gamma_terms,
-    pair_indices,
+    pair_rows,
     terminal_constraint,
     terminal_constraint_gradient,
+    terminal_rows,
 )
+from reference.geometry import obstacle_distance, obstacle_distance_gradient, pair_indices
 from reference.error_dynamics import pair_selector, robot_selector
 
 coord = st.floats(-5, 5, allow_nan=False, allow_infinity=False)
@@ -111,21 +111,58 @@ def test_rectangle_distance_matches_the_box_sdf_formula(pts, rects):
     np.testing.assert_allclose(obstacle_distance(pts, rects), expected, atol=1e-12)
 
 
-@given(arrays(float, (6, 2), elements=coord), rectangles(), st.data())
-def test_rowwise_rectangle_distance_is_the_all_pairs_one_picked(pts, rects, data):
-    """The MPC's one-rectangle-per-point distance (Eq. (23) rows) equals the all-pairs one, value and gradient."""
-    assume(len(rects) > 0)
-    pick = np.array(data.draw(st.lists(st.integers(0, len(rects) - 1), min_size=6, max_size=6)))
-    d, g = _rect_distance_rows(pts, np.asarray(rects, float)[pick], True)
-    rows = np.arange(6)
-    np.testing.assert_allclose(d, obstacle_distance(pts, rects)[rows, pick], rtol=1e-15, atol=1e-15)
-    np.testing.assert_allclose(g, obstacle_distance_gradient(pts, rects)[rows, pick], rtol=1e-15, atol=1e-15)
-    np.testing.assert_array_equal(_rect_distance_rows(pts, np.asarray(rects, float)[pick], False), d)
-    # broadcast form used for the full re-check: points (T, M, 2) against rectangles (M, 4)
-    many = np.stack([pts, pts[::-1] * 0.5])
-    db = _rect_distance_rows(many, np.asarray(rects, float)[pick], False)
-    for k in range(2):
-        np.testing.assert_allclose(db[k], _rect_distance_rows(many[k], np.asarray(rects, float)[pick], False), rtol=0, atol=0)
+@st.composite
+def picked_rows(draw, n_cols):
+    """Row specifications (tick, column) for a (T, N, 2) position array: T ticks, column index < n_cols."""
+    rows = draw(st.integers(1, 8))
+    ticks = np.array(draw(st.lists(st.integers(0, 2), min_size=rows, max_size=rows)))
+    cols = np.array(draw(st.lists(st.integers(0, n_cols - 1), min_size=rows, max_size=rows)))
+    return ticks, cols
+
+
+@given(formations(min_n=2, max_n=4, samples=3), st.data())
+def test_pair_rows_at_given_ticks_are_pair_constraint_and_its_chain_rule(f, data):
+    """The MPC's rows (one (tick, pair) each) are pair_constraint picked; the Jacobian is its gradient times S."""
+    e, qd = f
+    n = e.shape[1]
+    pairs = pair_indices(n)
+    ticks, p = data.draw(picked_rows(len(pairs)))
+    S = data.draw(arrays(float, e.shape + (3,), elements=st.floats(-2, 2)))
+    g, jac = pair_rows(qd + e, pairs[p], 0.9, ticks=ticks, S=S)
+    np.testing.assert_array_equal(g, pair_constraint(e, qd, 0.9)[ticks, p])
+    np.testing.assert_array_equal(pair_rows(qd + e, pairs[p], 0.9, ticks=ticks), g)
+    grad = pair_constraint_gradient(e, qd)[ticks, p]  # (R, N, 2)
+    np.testing.assert_allclose(jac, np.einsum("rmk,rmkq->rq", grad, S[ticks]), rtol=1e-12, atol=1e-12)
+
+
+@given(formations(max_n=3, samples=3), obstacle_sets(), st.data())
+def test_obstacle_rows_at_given_ticks_are_obstacle_constraint_and_its_chain_rule(f, obs, data):
+    """The MPC's rows (one (tick, robot, obstacle) each, or held pairs at every tick) are obstacle_constraint picked."""
+    e, qd = f
+    assume(len(obs) > 0)
+    obs = np.asarray(obs, float)
+    n = e.shape[1]
+    ticks, i = data.draw(picked_rows(n))
+    k = np.array(data.draw(st.lists(st.integers(0, len(obs) - 1), min_size=len(i), max_size=len(i))))
+    S = data.draw(arrays(float, e.shape + (2,), elements=st.floats(-2, 2)))
+    pairs = np.column_stack([i, k])
+    g, jac = obstacle_rows(qd + e, obs, 0.5, pairs=pairs, ticks=ticks, S=S)
+    full = obstacle_constraint(e, qd, obs, 0.5)
+    np.testing.assert_array_equal(g, full[ticks, i, k])
+    grad = obstacle_constraint_gradient(e, qd, obs)[ticks, i, k]  # (R, N, 2)
+    np.testing.assert_allclose(jac, np.einsum("rmk,rmkq->rq", grad, S[ticks]), rtol=1e-12, atol=1e-12)
+    # held pairs at every tick (the full re-check): (T, R)
+    np.testing.assert_array_equal(obstacle_rows(qd + e, obs, 0.5, pairs=pairs), full[:, i, k])
+
+
+@given(arrays(float, (4, 3, 2), elements=coord), st.floats(0, 3), arrays(float, (4, 3, 2, 2), elements=st.floats(-2, 2)))
+def test_terminal_rows_are_the_smooth_form_of_eq25_with_the_sign_of_terminal_constraint(E, gamma, S):
+    """gamma^2 - ||E||^2 = (gamma - ||E||)(gamma + ||E||); Jacobian -2 E^T S."""
+    g, jac = terminal_rows(E, gamma, S=S)
+    nrm = np.sqrt((E**2).sum(axis=(1, 2)))
+    np.testing.assert_allclose(g, (gamma - nrm) * (gamma + nrm), rtol=1e-12, atol=1e-12)
+    assert np.array_equal(g >= 0, terminal_constraint(E, gamma) >= 0)
+    np.testing.assert_allclose(jac, -2.0 * np.einsum("tnk,tnkq->tq", E, S), rtol=1e-15, atol=0)
 
 
 def central_fd(f, x, h=1e-6):
@@ -219,6 +256,21 @@ def test_eq28_degenerate_cases():
     assert gamma_bound(qd, [[0.5, -1.0, 1.5, 1.0]], 0.9, 0.75) == pytest.approx(-0.25)
     # qd[0] = (0, 0) inside [-1, 1]^2 at depth 1: signed distance -1, term -1.75.
     assert gamma_bound(qd, [[-1.0, -1.0, 1.0, 1.0]], 0.9, 0.75) == pytest.approx(-1.75)
+
+
+@given(formations(min_n=1, max_n=4, samples=2), rectangles(max_n=3), st.data())
+def test_eq28_gamma_bound_with_a_mask_is_the_min_over_the_held_robot_obstacle_pairs(f, rects, data):
+    """The MPC's gamma: Eq. (26) over every pair, Eq. (27) only where the mask holds the robot to the obstacle."""
+    _, qd = f
+    n = qd.shape[1]
+    mask = data.draw(arrays(bool, (n, len(rects))))
+    terms = [pair_gamma_terms(qd, 0.9).ravel(), obstacle_gamma_terms(qd, rects, 0.75)[:, mask].ravel()]
+    terms = np.concatenate(terms)
+    expected = terms.min() if terms.size else np.inf
+    assert gamma_bound(qd, rects, 0.9, 0.75, mask=mask) == expected
+    assert gamma_bound(qd, rects, 0.9, 0.75, mask=np.ones((n, len(rects)), bool)) == gamma_bound(qd, rects, 0.9, 0.75)
+    with pytest.raises(ShapeError, match="mask"):
+        gamma_bound(qd, rects, 0.9, 0.75, mask=np.ones((n + 1, len(rects)), bool))
 
 
 def test_sample_axis_broadcasts_between_E_and_qd():

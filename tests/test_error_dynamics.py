@@ -104,9 +104,9 @@ def test_eq13_rhs_matches_kron_form():
 @example(-10.0, 0.01, 0.03)  # tau an exact multiple of delta
 @example(-10.0, 0.01, 0.025)  # the paper's buffer bound with delta = 10 ms
 @example(-10.0, 0.01, 0.0)
-def test_remark1_zoh_coefficients_match_matrix_exponential(lam, delta, tau_act):
-    model = zoh_discretize(lam, delta, tau_act, n_robots=1)
-    assert 0 <= model.eps < delta and abs(model.m * delta + model.eps - tau_act) < 1e-12
+def test_remark1_zoh_coefficients_match_matrix_exponential(lam, delta, tau_ca_bar):
+    model = zoh_discretize(lam, delta, tau_ca_bar, n_robots=1)
+    assert 0 <= model.eps < delta and abs(model.m * delta + model.eps - tau_ca_bar) < 1e-12
     # Van Loan / augmented-matrix oracle: [[lam, 1], [0, 0]] exponentials give int e^{lam s} ds
     def integral(a, b):
         M = expm(np.array([[lam, 1.0], [0.0, 0.0]]) * (b - a))
@@ -120,11 +120,11 @@ def test_remark1_zoh_coefficients_match_matrix_exponential(lam, delta, tau_act):
     np.testing.assert_allclose(model.G0[0] + model.G1[0], integral(0.0, d), rtol=1e-10)
 
 
-def _fine_sampled_data_loop(lam, K, delta, tau_act, m_meas, e0, steps, sub=400):
+def _fine_sampled_data_loop(lam, K, delta, tau_ca_bar, m_meas, e0, steps, sub=400):
     """Independent oracle: RK45 with tight tolerances through each piece of the sampled-data loop.
 
     The error obeys e' = lam e + u(t) (Eq. (10)); the input computed at tick n
-    from the measurement of tick n - m_meas is applied from n delta + tau_act.
+    from the measurement of tick n - m_meas is applied from n delta + tau_ca_bar.
     Pieces are integrated with solve_ivp between switching instants.
     """
     n = e0.shape[0]
@@ -134,7 +134,7 @@ def _fine_sampled_data_loop(lam, K, delta, tau_act, m_meas, e0, steps, sub=400):
     switch = []  # (time, tick) of application
     total_t = steps * delta
     tick_times = [i * delta for i in range(steps + 1)]
-    app = [(i * delta + tau_act, i) for i in range(steps + 1)]
+    app = [(i * delta + tau_ca_bar, i) for i in range(steps + 1)]
     events = sorted(set([t for t in tick_times] + [t for t, _ in app if t <= total_t]))
     e = e0.copy()
     t = 0.0
@@ -157,20 +157,20 @@ def _fine_sampled_data_loop(lam, K, delta, tau_act, m_meas, e0, steps, sub=400):
     return np.array([samples[i] for i in range(steps + 1)])
 
 
-@pytest.mark.parametrize("tau_act, m_meas", [(0.02, 3), (0.025, 2), (0.0, 0), (0.037, 1)])
-def test_remark1_prediction_matches_fine_integration_of_sampled_data_loop(tau_act, m_meas):
+@pytest.mark.parametrize("tau_ca_bar, m_meas", [(0.02, 3), (0.025, 2), (0.0, 0), (0.037, 1)])
+def test_remark1_prediction_matches_fine_integration_of_sampled_data_loop(tau_ca_bar, m_meas):
     rng = np.random.default_rng(3)
     n, delta, steps = 3, 0.01, 40
     lam = np.array([-10.0, -8.0, -12.0])
     K = rng.normal(scale=4.0, size=(n, n))
     e0 = rng.normal(size=(n, 2))
-    model = zoh_discretize(lam, delta, tau_act)
+    model = zoh_discretize(lam, delta, tau_ca_bar)
     # history: constant e0 before t=0, and no inputs sent before t=0
     E_hist = np.repeat(e0[None], m_meas + 1, axis=0)
     u_hist = np.zeros((model.m + 1, n, 2))
     E_pred, _ = predict(model, E_hist, K, u_hist, m_meas=m_meas)
     E_pred, _ = predict(model, E_hist, np.repeat(K[None], steps, axis=0), u_hist, m_meas=m_meas)
-    oracle = _fine_sampled_data_loop(lam, K, delta, tau_act, m_meas, e0, steps)
+    oracle = _fine_sampled_data_loop(lam, K, delta, tau_ca_bar, m_meas, e0, steps)
     np.testing.assert_allclose(E_pred, oracle, atol=1e-8)
 
 
@@ -188,7 +188,7 @@ def test_remark1_zero_delay_zero_gain_reduces_to_eq11_decay():
     [
         (lambda: zoh_discretize(-10.0, 0.0, 0.02, 3), ParameterError, ["delta", "> 0", "0.0"]),
         (lambda: zoh_discretize(-10.0, -0.01, 0.02, 3), ParameterError, ["delta", "-0.01"]),
-        (lambda: zoh_discretize(-10.0, 0.01, -0.02, 3), ParameterError, ["tau_act", ">= 0", "-0.02"]),
+        (lambda: zoh_discretize(-10.0, 0.01, -0.02, 3), ParameterError, ["tau_ca_bar", ">= 0", "-0.02"]),
         (lambda: zoh_discretize(1.0, 0.01, 0.02, 3), UnstableLambdaError, ["lam", "< 0", "1"]),
         (lambda: zoh_discretize(np.nan, 0.01, 0.02, 3), NonFiniteError, ["lam"]),
         (lambda: gain_matrix(np.zeros(3), np.zeros((2, 2))), ShapeError, ["k", "(3, 3)", "(2, 2)"]),

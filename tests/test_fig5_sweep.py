@@ -18,8 +18,8 @@ def test_quick_sweep_keeps_rc1_on_the_first_conflict_with_both_thinnings(tmp_pat
     assert "| thin |" in (tmp_path / "fig5_sweep.md").read_text()
     for r in rows:
         assert r["duration"] == fig5_sweep.QUICK_DURATION
-        # the default margin, first conflict: Eq. (5) within 1 mm (scaled), and the margin accounting adds up
-        assert r["min_pair_distance"] >= r["rc1"] - 1e-3
+        # the default margin, first conflict: Eq. (5) at every plant step, and the margin accounting adds up
+        assert r["time_below_rc1"] == 0.0 and r["min_pair_distance"] >= r["rc1"]
         assert r["margin_used"] == pytest.approx(r["rc1"] + r["margin"] - r["min_pair_distance"])
         assert r["infeasible_ticks"] >= 0 and r["cap_ticks"] >= 0
 

@@ -1,5 +1,10 @@
 """Lemma 1 as properties: ``||E||_2 <= gamma`` with gamma from Eqs. (26)-(28) implies Eqs. (23)-(24).
 
+The functions checked are the row code the MPC runs (:mod:`reference.constraints`: the public constraints
+wrap :func:`~reference.constraints.pair_rows`, :func:`~reference.constraints.obstacle_rows` and
+:func:`~reference.constraints.terminal_rows`, and the MPC's gamma is :func:`~reference.constraints.gamma_bound`
+with its robot-obstacle mask).
+
 Also: which bounds are tight (Eq. (27) is, Eq. (26) is not under the
 Euclidean norm but is under the per-robot max norm), and concrete
 counter-examples for the readings of ``||E_{t+Tp}||_{l2}`` in Eq. (25) under
@@ -21,11 +26,14 @@ from scipy.optimize import minimize
 from reference.constraints import (
     gamma_bound,
     obstacle_constraint,
-    obstacle_gamma_terms,
+    obstacle_rows,
     pair_constraint,
     pair_gamma_terms,
+    pair_rows,
     terminal_constraint,
+    terminal_rows,
 )
+from reference.geometry import pair_indices
 
 coord = st.floats(-6, 6, allow_nan=False, allow_infinity=False)
 TAU = 0.05  # [s] Section 4
@@ -108,6 +116,7 @@ def test_lemma1_euclidean_ball_implies_pair_and_obstacle_constraints(scene, data
     radii = np.concatenate([[1.0, 1.0 - 1e-12, 0.5, 0.0], data.draw(arrays(float, 4, elements=st.floats(0.0, 1.0)))])
     E = directions * (gamma * radii)[:, None, None]  # 4 on the sphere, 4 inside
     assert np.all(terminal_constraint(E, gamma) >= -1e-12)  # every E is in the terminal set of Eq. (25)
+    assert np.all(terminal_rows(E, gamma) >= -1e-12 * gamma)  # ... as the MPC's rows state it
     for Es in E:
         assert holds(Es, qd, obs, Rc1, Rc2)
 
@@ -150,6 +159,22 @@ def test_lemma1_over_the_horizon_with_the_gamma_of_eq28(scene, samples, data):
     E = unit_rows(data.draw(arrays(float, qd.shape, elements=st.floats(-1, 1))), (-2, -1)) * gamma
     assert np.all(pair_constraint(E, qd, Rc1) >= -SLACK)
     assert np.all(obstacle_constraint(E, qd, obs, Rc2) >= -SLACK)
+
+
+@given(scenes(min_n=2), st.data())
+def test_lemma1_with_the_mpc_mask_keeps_every_pair_and_every_held_obstacle_row(scene, data):
+    """gamma of Eq. (28) over the pairs and the held robot-obstacle combinations: the MPC's rows all hold."""
+    qd, obs, Rc1, Rc2, _ = scene
+    assume(len(obs) > 0)
+    obs = np.asarray(obs, float)
+    n = len(qd)
+    mask = data.draw(arrays(bool, (n, len(obs))))
+    gamma = gamma_bound(qd, obs, Rc1, Rc2, mask=mask)
+    assume(0 < gamma < math.inf)
+    E = unit_rows(data.draw(arrays(float, (6, n, 2), elements=st.floats(-1, 1))), (-2, -1)) * gamma
+    assert np.all(terminal_rows(E, gamma) >= -1e-12 * gamma)
+    assert np.all(pair_rows(qd + E, pair_indices(n), Rc1) >= -SLACK)
+    assert np.all(obstacle_rows(qd + E, obs, Rc2, pairs=np.argwhere(mask)) >= -SLACK)
 
 
 # ---------------------------------------------------------------- tightness

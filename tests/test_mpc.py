@@ -1,4 +1,8 @@
-"""Tests of the MPC of Eqs. (21)-(25): predictor identity, analytic gradients, settings, statuses, Theorem 1."""
+"""Tests of the MPC of Eqs. (21)-(25): the Eq. (22) prediction, the rows of constraints.py, the weights of
+Eq. (21), Eq. (29) at the loop's largest delay, Theorem 1's candidate, settings and statuses."""
+
+import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -6,45 +10,70 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-import reference.mpc as mpc_mod
+import reference.mpc.controller as controller_mod
 from reference import ConditionError, ParameterError, ScenarioError
+from reference.assemble import build_planner, run_scenario
+from reference.conditions import eq29
+from reference.constraints import (
+    gamma_bound,
+    obstacle_constraint,
+    obstacle_constraint_gradient,
+    pair_constraint,
+    pair_constraint_gradient,
+    terminal_constraint,
+    terminal_constraint_gradient,
+)
 from reference.error_dynamics import predict, zoh_discretize
-from reference.mpc import MPCController, MPCProblem, MPCSettings, Predictor, _thin, settings_for
+from reference.interfaces import ControlContext
+from reference.mpc import (
+    PAPER,
+    MPCController,
+    MPCOptions,
+    MPCProblem,
+    MPCSettings,
+    Predictor,
+    cost_weights,
+    loop_delay_bound,
+    parse_mpc,
+    resolve_settings,
+)
+from reference.mpc.problem import _thin
+from reference.network import DelayModel
 from reference.scenario import load_scenario, scenario_from_dict
-from reference.simulation import simulate
 
-PAPER = "validation/scenarios/paper.toml"
+PAPER_TOML = "validation/scenarios/paper.toml"
+METHODS = ["banded", "chunked"]
 
 
-def _predictor(n, H, L, tau_act, mm, coupled=True, lam=-10.0, delta=0.01, method=None):
-    model = zoh_discretize(lam, delta, tau_act, n)
-    bt = np.arange(H) // L
+def _predictor(n, H, block_ticks, tau_ca_bar, mm, coupled=True, lam=-10.0, delta=0.01, method=None):
+    model = zoh_discretize(lam, delta, tau_ca_bar, n)
+    bt = np.arange(H) // block_ticks
     nb = bt.max() + 1
     params = [(b, i, j) for b in range(nb) for i in range(n) for j in range(n) if coupled or i == j]
     return Predictor(model, mm, H, bt, params, method=method), model, bt
 
 
-METHODS = ["banded", "chunked"]
+# ----------------------------------------------------------------------------- Eq. (22): the predictor
 
 
 @pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("tau_act, mm, lam", [(0.025, 3, -10.0), (0.0, 0, -10.0), (0.02, 2, -4.0), (0.037, 1, np.array([-10.0, -5.0, -12.0]))])
-def test_remark1_predictor_equals_reference_recursion(tau_act, mm, lam, method):
-    """Both predictor methods are the recursion of error_dynamics.predict (an identity, to rounding)."""
+@pytest.mark.parametrize("tau_ca_bar, mm, lam", [(0.025, 3, -10.0), (0.0, 0, -10.0), (0.02, 2, -4.0), (0.037, 1, np.array([-10.0, -5.0, -12.0]))])
+def test_remark1_predictor_run_is_the_recursion_of_error_dynamics_predict(tau_ca_bar, mm, lam, method):
+    """Both predictor methods give the E and the inputs U of error_dynamics.predict (an identity, to rounding)."""
     rng = np.random.default_rng(1)
     n, H = 3, 37
-    pr, model, bt = _predictor(n, H, 7, tau_act, mm, lam=lam, method=method)
+    pr, model, bt = _predictor(n, H, 7, tau_ca_bar, mm, lam=lam, method=method)
     theta = rng.normal(scale=5.0, size=pr.P)
     E_hist = rng.normal(size=(mm + 1, n, 2))
     u_hist = rng.normal(size=(model.m + 1, n, 2))
-    E, S, U = pr.run(theta, E_hist, u_hist)
+    out = pr.run(theta, E_hist, u_hist)
     E_ref, u_ref = predict(model, E_hist, pr.gains(theta)[bt], u_hist, m_meas=mm)
-    np.testing.assert_allclose(E, E_ref, atol=1e-12)
-    np.testing.assert_allclose(U, u_ref, atol=1e-12)
+    np.testing.assert_allclose(out.E, E_ref, atol=1e-12)
+    np.testing.assert_allclose(out.U, u_ref, atol=1e-12)
 
 
 def test_remark1_the_two_predictor_methods_agree_with_zero_gain_ticks_and_unordered_parameters():
-    """Banded and chunked give the same E and dE/dtheta (N = 9, blocks with -1 = zero gains, shuffled params)."""
+    """Banded and chunked give the same E, U and dE/dtheta (N = 9, blocks with -1 = zero gains, shuffled params)."""
     rng = np.random.default_rng(4)
     n, H, mm = 9, 45, 2
     model = zoh_discretize(np.linspace(-12.0, -6.0, n), 0.01, 0.031, n)
@@ -55,10 +84,12 @@ def test_remark1_the_two_predictor_methods_agree_with_zero_gain_ticks_and_unorde
     E_hist = rng.normal(size=(mm + 1, n, 2))
     u_hist = rng.normal(size=(model.m + 1, n, 2))
     out = [Predictor(model, mm, H, bt, params, method=m).run(theta, E_hist, u_hist) for m in METHODS]
-    for a, b in zip(*out):
-        np.testing.assert_allclose(a, b, atol=1e-12)
-    E_ref, _ = predict(model, E_hist, Predictor(model, mm, H, bt, params).gains(theta)[np.maximum(bt, 0)] * (bt >= 0)[:, None, None], u_hist, m_meas=mm)
-    np.testing.assert_allclose(out[0][0], E_ref, atol=1e-12)
+    for name in ("E", "U", "S"):
+        np.testing.assert_allclose(getattr(out[0], name), getattr(out[1], name), atol=1e-12)
+    K_seq = Predictor(model, mm, H, bt, params).gains(theta)[np.maximum(bt, 0)] * (bt >= 0)[:, None, None]
+    E_ref, u_ref = predict(model, E_hist, K_seq, u_hist, m_meas=mm)
+    np.testing.assert_allclose(out[0].E, E_ref, atol=1e-12)
+    np.testing.assert_allclose(out[0].U, u_ref, atol=1e-12)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -71,15 +102,25 @@ def test_remark1_sensitivities_match_finite_differences(seed, method):
     theta = rng.normal(scale=5.0, size=pr.P)
     E_hist = rng.normal(size=(4, n, 2))
     u_hist = rng.normal(size=(model.m + 1, n, 2))
-    E, S, _ = pr.run(theta, E_hist, u_hist)
+    S = pr.run(theta, E_hist, u_hist).S
     p = int(rng.integers(pr.P))
     h = 1e-6
     tp, tm = theta.copy(), theta.copy()
     tp[p] += h
     tm[p] -= h
-    fd = (pr.run(tp, E_hist, u_hist, sens=False)[0] - pr.run(tm, E_hist, u_hist, sens=False)[0]) / (2 * h)
+    fd = (pr.run(tp, E_hist, u_hist).E - pr.run(tm, E_hist, u_hist).E) / (2 * h)
     # central difference error O(h^2 * |d3E|): E is polynomial of low degree in one parameter
     np.testing.assert_allclose(S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
+
+
+def test_predictor_refuses_an_empty_horizon():
+    model = zoh_discretize(-10.0, 0.01, 0.025, 2)
+    for method in METHODS:
+        with pytest.raises(ParameterError, match="steps"):
+            Predictor(model, 1, 0, np.zeros(0, int), [], method=method)
+
+
+# ----------------------------------------------------------------------------- Eqs. (21), (23)-(25): one problem
 
 
 def _problem(seed, gamma=0.3, method=None, thin=1):
@@ -94,9 +135,10 @@ def _problem(seed, gamma=0.3, method=None, thin=1):
     obst = np.array([[0.2, -1.2, 0.6, -0.8]])
     w_term = np.zeros(H + 1)
     w_term[-1] = 0.05
-    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, np.ones((n, 1), bool), 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4), thin=thin)
+    mask = np.array([[True], [False], [True]])  # robot 1 is not held to the obstacle
+    prob = MPCProblem(pr, E_hist, u_hist, qd, obst, mask, 0.9, 0.3, gamma, np.arange(H - 5, H + 1), 0.01, w_term, np.full(pr.P, 1e-4), thin=thin)
     x = rng.normal(scale=0.5, size=pr.P)
-    prob.select(x, 10.0)  # keep every constraint
+    prob.select(x, 10.0)  # keep every changeable row
     return prob, x
 
 
@@ -118,9 +160,50 @@ def test_eqs23_25_constraint_jacobian_matches_finite_differences(seed, method):
     h = 1e-6
     fd = np.stack([(prob.constraints(x + h * e) - prob.constraints(x - h * e)) / (2 * h) for e in np.eye(len(x))], axis=1)
     assert Jac.shape == fd.shape and Jac.shape[0] > 50
-    # the rectangle distance is not differentiable on the rectangle's diagonals/corners regions' boundaries;
-    # away from those, the Jacobian rows agree to FD accuracy
     np.testing.assert_allclose(Jac, fd, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("seed", [0, 3])
+def test_mpc_rows_and_jacobians_are_those_of_constraints_py_at_the_same_ticks(seed, method):
+    """Every row the solver sees and every row of the full re-check is constraints.py at its tick (Eqs. (23)-(25)).
+
+    The errors come from error_dynamics.predict, the Jacobians are constraints.py's gradients in E times the
+    predictor's sensitivities (chain rule), the full set is compared on every predicted tick 1..H, and
+    violation() is the largest violation of those rows.
+    """
+    prob, x = _problem(seed, method=method)
+    pred, scale = prob.pred, prob.scale
+    out = pred.run(scale * x, prob.E_hist, prob.u_hist)
+    E, _ = predict(pred.model, prob.E_hist, pred.gains(scale * x)[pred.bt], prob.u_hist, m_meas=pred.mm)
+    S, qd, H = out.S, prob.qd, pred.H
+    rc1, rc2, rects, mask = prob.rc1, prob.rc2, prob.obstacles, prob.obs_mask
+    # the selected rows (what SLSQP sees) and their Jacobians in x
+    vals, jac = [], []
+    for j, p in prob.sel_pair:
+        t = j + 1
+        vals.append(pair_constraint(E[t], qd[t], rc1)[p])
+        jac.append(np.einsum("mk,mkq->q", pair_constraint_gradient(E[t], qd[t])[p], S[t]) * scale)
+    for j, i, k in prob.sel_obs:
+        t = j + 1
+        vals.append(obstacle_constraint(E[t], qd[t], rects, rc2)[i, k])
+        jac.append(np.einsum("mk,mkq->q", obstacle_constraint_gradient(E[t], qd[t], rects)[i, k], S[t]) * scale)
+    for t in prob.term_ticks:  # gamma^2 - ||E||^2 = (gamma - ||E||)(gamma + ||E||)
+        nrm = np.linalg.norm(E[t])
+        vals.append(terminal_constraint(E[t], prob.gamma) * (prob.gamma + nrm))
+        jac.append(np.einsum("mk,mkq->q", 2 * nrm * terminal_constraint_gradient(E[t]), S[t]) * scale)
+    assert len(prob.sel_pair) == (H - pred.m) * 3 and len(prob.sel_obs) == (H - pred.m) * 2  # robot 1 not held
+    np.testing.assert_allclose(prob.constraints(x), vals, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(prob.constraints_jac(x), np.array(jac), rtol=1e-10, atol=1e-10)
+    # the full re-check: every row at every predicted tick 1..H
+    pair, obst, term = prob.full_rows(x)
+    assert pair.shape == (H, 3) and obst.shape == (H, 3, 1)
+    for t in range(1, H + 1):
+        np.testing.assert_allclose(pair[t - 1], pair_constraint(E[t], qd[t], rc1), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(obst[t - 1][mask], obstacle_constraint(E[t], qd[t], rects, rc2)[mask], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(term, vals[-len(prob.term_ticks):], rtol=0, atol=1e-12)
+    every = [pair_constraint(E[1:], qd[1:], rc1).ravel(), obstacle_constraint(E[1:], qd[1:], rects, rc2)[:, mask].ravel(), term]
+    assert prob.violation(x) == pytest.approx(max(0.0, -np.concatenate(every).min()), abs=1e-12)
 
 
 def test_violation_rechecks_the_full_set_not_only_the_selected_constraints():
@@ -131,8 +214,7 @@ def test_violation_rechecks_the_full_set_not_only_the_selected_constraints():
     prob.select(x, 10.0)
     # the selection never holds ticks 1..m (fixed by the inputs in flight); violation() still checks them
     assert v >= max(0.0, -prob.constraints(x).min()) - 1e-12
-    full = np.concatenate([prob._pair_vals(full=True).ravel(), prob._obs_vals(full=True).ravel(), prob._term_vals()])
-    assert v == pytest.approx(max(0.0, -full.min()), abs=1e-12)
+    assert v == pytest.approx(max(0.0, -np.concatenate([r.ravel() for r in prob.full_rows(x)]).min()), abs=1e-12)
 
 
 def _thin_by_hand(vals, prune, stride, start):
@@ -181,133 +263,217 @@ def test_extend_selection_adds_every_violated_changeable_row_with_thinning():
     prob, x = _problem(5, thin=3)
     prob.select(np.zeros_like(x), 0.02)
     x_bad = x * 4.0
-    prob.evaluate(x_bad, sens=False)
-    violated = [tuple(r) for r in np.argwhere(prob._pair_vals(full=True) < 0).tolist() if r[0] >= prob.pred.m]
-    violated_obs = [tuple(r) for r in np.argwhere(prob._obs_vals(full=True) < 0).tolist() if r[0] >= prob.pred.m]
+    pair, obst, _ = prob.full_rows(x_bad)
+    violated = [tuple(r) for r in np.argwhere(pair < 0).tolist() if r[0] >= prob.pred.m]
+    violated_obs = [tuple(r) for r in np.argwhere(obst < 0).tolist() if r[0] >= prob.pred.m]
     assert violated or violated_obs
     assert prob.extend_selection(x_bad, 0.02)
     have = {tuple(r) for r in prob.sel_pair.tolist()} | {tuple(r) for r in prob.sel_obs.tolist()}
     assert set(violated) | set(violated_obs) <= have
     assert np.all(prob.sel_pair[:, 0] >= prob.pred.m) and np.all(prob.sel_obs[:, 0] >= prob.pred.m)
     # selected values are recomputed for the new selection (no stale cache)
-    assert prob.constraints(x_bad).size == len(prob.sel_pair) + len(prob.sel_obs) + len(prob.term_ticks)
+    assert prob.constraints(x_bad).size == prob.n_selected
     assert prob.constraints(x_bad).min() < 0
 
 
 def test_violation_of_a_non_finite_prediction_is_infinite():
     prob, x = _problem(0)
-    prob.evaluate(x, sens=False)
-    prob._E = prob._E.copy()
-    prob._E[5, 0, 0] = np.nan
+    x = x.copy()
+    x[0] = np.nan
     assert prob.violation(x) == np.inf
 
 
-def test_predictor_refuses_an_empty_horizon():
-    model = zoh_discretize(-10.0, 0.01, 0.025, 2)
-    for method in METHODS:
-        with pytest.raises(ParameterError, match="steps"):
-            Predictor(model, 1, 0, np.zeros(0, int), [], method=method)
+# ----------------------------------------------------------------------------- Eq. (21): the terminal weights
 
 
-def test_desired_cache_is_the_planner_before_and_after_a_detection():
-    """MPCController._desired (cached per tick) equals a fresh planner query, also after the paths were bent."""
-    sc = load_scenario(PAPER)
-    ctrl = MPCController.from_scenario(sc)
-    simulate(sc, ctrl, seed=1, duration=3.1)  # the first detection is at t = 3.00 s
-    planner = ctrl.ctx.planner
-    assert planner.detected.any()
-    ticks = np.arange(250, 420)
-    np.testing.assert_allclose(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0], atol=1e-12)
-    assert len(ctrl._predictors) >= 1
+def _context(sc):
+    """The ControlContext of a scenario, as the loop gives it (Fig. 2)."""
+    net = sc.network
+    lam = np.full(sc.n_robots, sc.controller.lam)
+    return ControlContext(sc, sc.n_robots, sc.controller.delta, lam, net.tau_ca_bar, net.delay_ac.upper_bound, build_planner(sc))
 
 
-def test_settings_defaults_and_file_overrides():
-    sc = load_scenario(PAPER)
-    p = settings_for("paper", {}, sc.controller)
-    assert (p.horizon, p.terminal, p.terminal_cost, p.fallback, p.gain_penalty) == (0.1, "hard", "eq29", "zero", 0.0)
-    c = settings_for(None, {}, sc.controller)
-    assert c.setting == "corrected" and c.horizon > 1.0 and c.fallback == "shifted"
-    c2 = settings_for(None, {"setting": "corrected", "horizon": 0.8, "margin": 0.02}, sc.controller)
-    assert (c2.horizon, c2.margin) == (0.8, 0.02)
-    # the command line setting wins over the file's
-    assert settings_for("paper", {"setting": "corrected"}, sc.controller).setting == "paper"
+def _lines(n=3, duration=1.5, offset=0.2, tau_ac=0.02, tau_ca_bar=0.02, spacing=3.0):
+    """N robots on straight lines ``spacing`` apart, started off their paths; constant delays on the tick grid."""
+    return scenario_from_dict({
+        "duration": duration,
+        "network": {"delay_ac": {"kind": "constant", "value": tau_ac}, "tau_ca_bar": tau_ca_bar,
+                    "delay_ca": {"kind": "constant", "value": tau_ca_bar / 2}},
+        "robots": [{"path": {"kind": "line", "start": [0.0, spacing * i], "end": [6.0, spacing * i], "duration": 10.0},
+                    "start": [-offset * (i + 1), spacing * i + 0.15, 0.0]} for i in range(n)],
+    })
+
+
+def _problems(sc, duration=None, **options):
+    """Run the MPC on ``sc``; return the controller, the run and every tick's (tick, problem, shifted, answer, status)."""
+    ctrl = MPCController.from_scenario(sc, **options)
+    ticks = []
+    ctrl.observer = lambda *rec: ticks.append(rec)
+    res = run_scenario(sc, ctrl, duration=duration)
+    assert res.aborted is None
+    return ctrl, res, ticks
+
+
+def test_cost_to_go_terminal_weight_is_the_exact_cost_of_the_K0_tail():
+    """Corrected setting: at K = 0 the problem's cost is the infinite-horizon cost of the K = 0 trajectory (Eq. (A.6)).
+
+    With K = 0 the error decays as E[n+1] = A_d E[n] after the inputs in flight; the stage cost summed over a
+    tail long enough for A_d^(2L) to vanish must equal the problem's cost, stage plus terminal weight.
+    """
+    ctrl, _, ticks = _problems(_lines(duration=0.3), setting="corrected", horizon=0.1)
+    for k, prob, _, _, _ in ticks[::5]:
+        pred = prob.pred
+        zero = np.zeros(pred.P)
+        tail = 400  # A_d^(2 * 400) = e^-80
+        E, _ = predict(pred.model, prob.E_hist, np.zeros((pred.H + tail, pred.n, pred.n)), prob.u_hist, m_meas=pred.mm)
+        infinite = prob.w_stage * np.sum(E[1:] ** 2)
+        assert prob.objective_value(zero) == pytest.approx(infinite, rel=1e-12), k
+        assert prob.w_term[pred.H] > 0.0
+
+
+def test_paper_terminal_cost_is_mu_of_eq29_on_the_window_of_the_delay():
+    """Paper setting: the terminal cost is mu ||E||^2_l2 over [t + Tp - tau, t + Tp] (Eq. (21)), mu of Eq. (29)."""
+    ctrl, _, ticks = _problems(_lines(duration=0.2), setting="paper")
+    delta = ctrl.delta
+    for k, prob, _, _, _ in ticks[::4]:
+        pred = prob.pred
+        tau = ctrl.ctx.tau_ca_bar + pred.mm * delta  # this tick's delay
+        E = pred.run(np.zeros(pred.P), prob.E_hist, prob.u_hist).E
+        window = np.arange(pred.H + 1)[np.arange(pred.H + 1) * delta >= pred.H * delta - tau - 1e-9]
+        expected = prob.w_stage * np.sum(E[1:] ** 2) + ctrl.mu_used * delta * np.sum(E[window] ** 2)
+        assert prob.objective_value(np.zeros(pred.P)) == pytest.approx(expected, rel=1e-12)
+
+
+def test_cost_weights_of_eq21_written_out():
+    """The weights of the discretized Eq. (21): stage delta q, terminal per tick, gain penalty rho delta per use."""
+    Ad = np.array([0.9, 0.8])
+    bt = np.array([0, 0, 1, 1, -1])
+    ws, wt, wg = cost_weights(5, 0.01, 2.0, "cost-to-go", np.arange(3, 6), None, Ad, 1e-3, bt, np.array([0, 1, 1]), 2)
+    assert ws == pytest.approx(0.02)
+    np.testing.assert_allclose(wt, [0, 0, 0, 0, 0, 0.02 * 0.81 / 0.19], rtol=1e-15)
+    np.testing.assert_allclose(wg, [2e-5, 2e-5, 2e-5], rtol=1e-15)
+    _, wt, _ = cost_weights(5, 0.01, 2.0, "eq29", np.arange(3, 6), 0.5, Ad, 0.0, bt, np.array([0]), 2)
+    np.testing.assert_allclose(wt, [0, 0, 0, 0.005, 0.005, 0.005], rtol=1e-15)
+
+
+# ----------------------------------------------------------------------------- Eq. (29) at the largest delay
+
+
+def _largest_delay(delta, tau_ac_bar, tau_ca_bar):
+    """Measurement-age bound in ticks (a sample is seen at the first tick at or after its arrival) plus tau_ca_bar."""
+    ticks = math.ceil(round(tau_ac_bar / delta, 9))
+    return ticks * delta + tau_ca_bar
 
 
 @pytest.mark.parametrize(
-    "table, words",
+    "delay_ac, oldest",
     [
-        ({"horizon": -1.0}, ["mpc.horizon", "> 0", "-1.0"]),
-        ({"bogus": 1}, ["mpc.bogus", "unknown"]),
-        ({"setting": "fast"}, ["mpc.setting", "'paper' or 'corrected'", "fast"]),
-        ({"terminal": "soft"}, ["mpc.terminal", "soft"]),
-        ({"maxiter": 0}, ["mpc.maxiter", ">= 1"]),
-        ({"thin": 0}, ["mpc.thin", ">= 1"]),
-        ({"thin": 2.5}, ["mpc.thin", "integer"]),
+        (DelayModel.uniform(0.02, 0.03), 3),  # the paper scenario: every sample 3 ticks old
+        (DelayModel.uniform(0.005, 0.045), 5),  # jitter that crosses ticks: 1 to 5 ticks old
+        (DelayModel.constant(0.03), 3),  # on the grid
+        (DelayModel.from_trace([0.034, 0.034, 0.011]), 4),  # a trace, reordered packets
     ],
 )
-def test_bad_mpc_table_is_refused_with_the_key(table, words):
-    with pytest.raises(ScenarioError) as info:
-        settings_for(None, table)
-    for w in words:
-        assert w in str(info.value)
-
-
-def _tiny(**controller):
-    d = {
-        "duration": 0.3,
-        "controller": controller,
-        "robots": [
-            {"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}},
-            {"path": {"kind": "line", "start": [0.0, 1.5], "end": [3.0, 1.5], "duration": 6.0}},
-        ],
-    }
-    return scenario_from_dict(d)
-
-
-def test_eq15_violation_is_refused_naming_the_limit():
-    sc = _tiny(sampling=0.2)
-    with pytest.raises(ConditionError) as info:
-        MPCController.from_scenario(sc)
-    msg = str(info.value)
-    assert "Eq. (15)" in msg and "0.1496" in msg and "sampling" in msg
-
-
-def test_eq29_unsatisfiable_delay_is_refused_naming_the_limit():
-    d = {
-        "network": {"delay_ac": {"kind": "constant", "value": 0.15}, "delay_ca_bound": 0.05},
-        "robots": [{"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}}],
-    }
-    with pytest.raises(ConditionError) as info:
-        MPCController.from_scenario(scenario_from_dict(d))
-    assert "Eq. (29)" in str(info.value) and "0.1566" in str(info.value)
-
-
-def test_solver_exception_is_caught_counted_and_answered_with_the_fallback(monkeypatch):
-    def boom(*a, **k):
-        raise ValueError("synthetic failure")
-
-    monkeypatch.setattr(mpc_mod, "minimize", boom)
-    d = {
-        "duration": 0.3,
-        "robots": [
-            {"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}, "start": [-0.1, 0.3, 0.0]},
-            {"path": {"kind": "line", "start": [0.0, 1.5], "end": [3.0, 1.5], "duration": 6.0}},
-        ],
-    }
-    res = simulate(scenario_from_dict(d), "mpc")
-    assert res.aborted is None and len(res.t) == 30
-    counts = res.metrics()["status_counts"]
-    assert counts.get("solver-error:fallback", 0) > 0
-    assert any("synthetic failure" in i.get("exception", "") for i in res.info)
-
-
-def test_metrics_record_the_settings_actually_used():
-    sc = load_scenario(PAPER)
+def test_paper_mu_meets_eq29_at_the_largest_delay_of_the_loop(delay_ac, oldest):
+    """mu of the paper setting satisfies Eq. (29) at the measurement-age bound plus tau_ca_bar, the largest delay seen."""
+    sc = load_scenario(PAPER_TOML)
+    sc = dataclasses.replace(sc, network=dataclasses.replace(sc.network, delay_ac=delay_ac))
     ctrl = MPCController.from_scenario(sc, setting="paper")
-    res = simulate(sc, ctrl, duration=0.2)
-    summ = res.metrics()["controller_summary"]
-    assert summ["setting"] == "paper" and summ["horizon"] == 0.1 and summ["mu_used"] > 0.012
-    assert sum(res.metrics()["status_counts"].values()) == 20
+    res = run_scenario(sc, ctrl, duration=0.6)
+    delta, lam, tau_ca_bar = sc.controller.delta, np.full(3, sc.controller.lam), sc.network.tau_ca_bar
+    seen = max(i["m_meas"] for i in res.info if "m_meas" in i)  # oldest newest-sample of a tick [ticks]
+    assert seen == oldest
+    tau = _largest_delay(delta, delay_ac.upper_bound, tau_ca_bar)
+    assert tau == pytest.approx(seen * delta + tau_ca_bar, abs=1e-12)  # the loop reaches the bound
+    assert ctrl.tau_max == pytest.approx(tau, abs=1e-12) and loop_delay_bound(delta, delay_ac.upper_bound, tau_ca_bar) == ctrl.tau_max
+    Q = sc.controller.q_weight * np.eye(3)
+    check = eq29(ctrl.mu_used, lam, Q, delta, tau)
+    assert check.holds, check.message
+    assert res.metrics()["controller_summary"]["mu_used"] == ctrl.mu_used
+
+
+def test_loop_delay_bound_counts_whole_ticks_of_measurement_age():
+    assert loop_delay_bound(0.01, 0.03, 0.025) == pytest.approx(0.055)  # 0.03 / 0.01 = 2.9999999999999996
+    assert loop_delay_bound(0.01, 0.07, 0.0) == pytest.approx(0.07)  # 0.07 / 0.01 = 7.000000000000001
+    assert loop_delay_bound(0.01, 0.0301, 0.025) == pytest.approx(0.065)
+    assert loop_delay_bound(0.01, 0.0, 0.02) == pytest.approx(0.02)
+
+
+# ----------------------------------------------------------------------------- Eq. (28): gamma with the mask
+
+
+def test_gamma_is_eq28_over_the_pairs_and_the_obstacles_each_robot_has_sensed():
+    """gamma of each tick is Eq. (28) over [t, t + Tp] with Eq. (27) only for the robot-obstacle pairs sensed.
+
+    Robot 0 senses the rectangle at t = 1.99 s, robot 1 (whose path passes 0.9 m from it) at 2.27 s: in between,
+    robot 1's unsensed term (0.15 m) is below every held term and must not count.
+    """
+    sc = scenario_from_dict({
+        "duration": 2.4,
+        "robots": [{"path": {"kind": "line", "start": [0.0, 0.0], "end": [6.0, 0.0], "duration": 8.0}},
+                   {"path": {"kind": "line", "start": [0.0, -1.9], "end": [6.0, -1.9], "duration": 8.0}}],
+        "obstacles": [{"rect": [2.0, -1.0, 2.6, -0.8]}],
+    })
+    ctrl = MPCController.from_scenario(sc)
+    rc1, rc2, gammas, masked = ctrl.rc1, ctrl.rc2, [], []
+
+    def check(k, prob, shifted, x, status):
+        det = ctrl.ctx.planner.detected
+        np.testing.assert_array_equal(prob.obs_mask, det[:, det.any(axis=0)])
+        gammas.append(gamma_bound(prob.qd, prob.obstacles, rc1, rc2, mask=prob.obs_mask))
+        masked.append(gammas[-1] > gamma_bound(prob.qd, prob.obstacles, rc1, rc2))
+
+    ctrl.observer = check
+    res = run_scenario(sc, ctrl)
+    assert res.aborted is None
+    assert [(d["t"], d["robot"]) for d in res.metrics()["detections"]] == [(1.99, 0), (2.27, 1)]
+    assert [i["gamma"] for i in res.info if "gamma" in i] == gammas
+    assert sum(masked) >= 20  # ticks on which the unsensed pair would have lowered gamma
+
+
+# ----------------------------------------------------------------------------- Theorem 1: the proof's candidate
+
+
+def _per_tick_gains(prob, x):
+    return prob.pred.gains(prob.scale * x)[prob.pred.bt]
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        dict(setting="corrected", horizon=0.1, gain_bound=3.0),  # short horizon, the gain bound active
+        dict(setting="paper", gain_bound=3.0),
+        dict(setting="paper"),
+    ],
+    ids=["corrected-short-bounded", "paper-bounded", "paper"],
+)
+def test_theorem1_optimal_cost_is_at_most_the_cost_of_the_proofs_candidate(options):
+    """At every tick J* <= J(candidate) whenever the candidate is feasible (Eq. (A.10)).
+
+    The candidate of Eq. (A.5) at tick k is the plan of tick k-1 shifted by one tick, then K = 0.  The shifted
+    plan the controller builds must have the previous plan's gains on ticks k..k+H-2; on the last tick, whose
+    input acts only after the horizon (tau_ca_bar >= delta), K = 0 predicts the very same errors, so its
+    feasibility is the shifted plan's and its cost differs by the gain penalty only.
+    """
+    ctrl, res, ticks = _problems(_lines(), **options)
+    assert ctrl.model.m >= 1
+    tol = ctrl.settings.feas_tol
+    compared = 0
+    for (k0, prob0, _, x0, _), (k, prob, shifted, x, status) in zip(ticks, ticks[1:]):
+        assert k == k0 + 1
+        H = prob.pred.H
+        np.testing.assert_array_equal(_per_tick_gains(prob, shifted)[: H - 1], _per_tick_gains(prob0, x0)[1:])
+        bt = prob.pred.bt.copy()
+        bt[-1] = -1  # K = 0 on the last tick: the candidate of Eq. (A.5) exactly
+        cand = Predictor(prob.pred.model, prob.pred.mm, H, bt, prob.pred.params)
+        E_cand = cand.run(prob.scale * shifted, prob.E_hist, prob.u_hist).E
+        np.testing.assert_array_equal(E_cand, prob.pred.run(prob.scale * shifted, prob.E_hist, prob.u_hist).E)
+        if prob.violation(shifted) <= tol:
+            compared += 1
+            assert prob.violation(x) <= tol, (k, status)
+            assert prob.objective_value(x) <= prob.objective_value(shifted), (k, status)
+    assert compared >= len(ticks) // 2
+    assert res.metrics()["status_counts"].get("solved", 0) >= len(ticks) - 3
 
 
 def test_theorem1_optimal_cost_is_nonincreasing_on_the_nominal_loop():
@@ -318,16 +484,8 @@ def test_theorem1_optimal_cost_is_nonincreasing_on_the_nominal_loop():
     zero-order hold of the local loop.  Tolerance: J* may rise by at most 1e-3 relative per tick
     (the ZOH mismatch changes the decay rate by about 0.5 %, see paper_notes.md).
     """
-    d = {
-        "duration": 1.5,
-        "network": {"delay_ac": {"kind": "constant", "value": 0.02}, "delay_ca_bound": 0.02, "delay_ca": {"kind": "constant", "value": 0.01}},
-        "robots": [
-            {"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}, "start": [-0.2 * (i + 1), 3.0 * i + 0.15, 0.0]}
-            for i in range(3)
-        ],
-    }
-    sc = scenario_from_dict(d)
-    res = simulate(sc, MPCController.from_scenario(sc))
+    sc = _lines()
+    res = run_scenario(sc, MPCController.from_scenario(sc))
     assert res.aborted is None
     costs = np.array([i["cost"] for i in res.info if "cost" in i])
     gammas = np.array([i["gamma"] for i in res.info if "gamma" in i])
@@ -338,15 +496,150 @@ def test_theorem1_optimal_cost_is_nonincreasing_on_the_nominal_loop():
     assert costs[-1] < 1e-2 * costs[0]
 
 
+# ----------------------------------------------------------------------------- settings
+
+
+def test_settings_presets_and_the_order_of_overrides():
+    sc = load_scenario(PAPER_TOML)
+    p = resolve_settings(MPCOptions(), "paper", sc.controller.horizon)
+    assert (p.horizon, p.terminal, p.terminal_cost, p.fallback, p.gain_penalty) == (0.1, "hard", "eq29", "zero", 0.0)
+    assert p == dataclasses.replace(PAPER, horizon=sc.controller.horizon)
+    c = resolve_settings(sc.mpc, None, sc.controller.horizon)
+    assert c == MPCSettings() and c.setting == "corrected" and c.horizon > 1.0 and c.fallback == "shifted"
+    opts = parse_mpc({"setting": "corrected", "horizon": 0.8, "margin": 0.02})
+    assert opts == MPCOptions("corrected", (("horizon", 0.8), ("margin", 0.02)))
+    assert (resolve_settings(opts).horizon, resolve_settings(opts).margin) == (0.8, 0.02)
+    # the caller's setting wins over the file's, the caller's overrides over the file's and the preset's
+    assert resolve_settings(opts, "paper").setting == "paper" and resolve_settings(opts, "paper").horizon == 0.8
+    assert resolve_settings(opts, "paper", 0.1, margin=0.05, horizon=0.3) == dataclasses.replace(PAPER, horizon=0.3, margin=0.05)
+    assert resolve_settings(parse_mpc({"setting": "paper"}), None, 0.2).horizon == 0.2
+
+
+@pytest.mark.parametrize(
+    "table, words",
+    [
+        ({"horizon": -1.0}, ["mpc.horizon", "> 0", "-1.0"]),
+        ({"bogus": 1}, ["mpc", "bogus", "unknown"]),
+        ({"setting": "fast"}, ["mpc.setting", "'paper' or 'corrected'", "fast"]),
+        ({"terminal": "soft"}, ["mpc.terminal", "soft"]),
+        ({"maxiter": 0}, ["mpc.maxiter", ">= 1"]),
+        ({"thin": 0}, ["mpc.thin", ">= 1"]),
+        ({"thin": 2.5}, ["mpc.thin", "integer"]),
+        ({"hold_start": 1}, ["mpc.hold_start", "true or false"]),
+        ({"mu": "big"}, ["mpc.mu", "number"]),
+    ],
+)
+def test_bad_mpc_table_is_refused_with_the_key(table, words):
+    with pytest.raises(ScenarioError) as info:
+        parse_mpc(table)
+    for w in words:
+        assert w in str(info.value)
+
+
+def test_bad_keyword_overrides_are_refused_like_the_file():
+    with pytest.raises(ScenarioError, match=r"mpc\.gain_bound: expected > 0"):
+        resolve_settings(None, None, None, gain_bound=0.0)
+    with pytest.raises(ScenarioError, match="mpc.setting"):
+        resolve_settings(None, "fast")
+    with pytest.raises(ScenarioError, match="mpc.setting"):
+        resolve_settings(MPCOptions("corrected", (("setting", "paper"),)))
+    with pytest.raises(ScenarioError, match="unknown"):
+        resolve_settings(None, None, None, bogus=1)
+
+
+def _tiny(**controller):
+    return scenario_from_dict({
+        "duration": 0.3,
+        "controller": controller,
+        "robots": [
+            {"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}},
+            {"path": {"kind": "line", "start": [0.0, 1.5], "end": [3.0, 1.5], "duration": 6.0}},
+        ],
+    })
+
+
+def test_eq15_violation_is_refused_naming_the_limit():
+    with pytest.raises(ConditionError) as info:
+        MPCController.from_scenario(_tiny(delta=0.2))
+    msg = str(info.value)
+    assert "Eq. (15)" in msg and "0.1496" in msg and "delta" in msg
+
+
+def test_eq29_unsatisfiable_delay_is_refused_naming_the_limit():
+    d = {
+        "network": {"delay_ac": {"kind": "constant", "value": 0.15}, "tau_ca_bar": 0.05},
+        "robots": [{"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}}],
+    }
+    with pytest.raises(ConditionError) as info:
+        MPCController.from_scenario(scenario_from_dict(d))
+    assert "Eq. (29)" in str(info.value) and "0.1566" in str(info.value)
+
+
+def test_eq29_is_checked_at_the_age_bound_not_the_largest_uplink_delay():
+    """tau_ac_bar = 0.101 s is 11 ticks old at delta = 0.01 s: tau = 0.135 s < 0.1566 s is allowed, 0.145 s is not."""
+    d = {"network": {"delay_ac": {"kind": "constant", "value": 0.101}, "tau_ca_bar": 0.025},
+         "robots": [{"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}}]}
+    MPCController.from_scenario(scenario_from_dict(d))
+    d["network"]["tau_ca_bar"] = 0.045  # 0.11 + 0.045 = 0.155 < 0.1566 s
+    MPCController.from_scenario(scenario_from_dict(d))
+    d["network"]["delay_ac"]["value"] = 0.1101  # 12 ticks: 0.12 + 0.045 = 0.165 s
+    with pytest.raises(ConditionError, match="0.165"):
+        MPCController.from_scenario(scenario_from_dict(d))
+
+
+# ----------------------------------------------------------------------------- the loop
+
+
+def test_desired_cache_is_the_planner_before_and_after_a_detection():
+    """MPCController._desired (cached per tick) equals a fresh planner query, also after the paths were bent."""
+    sc = load_scenario(PAPER_TOML)
+    ctrl = MPCController.from_scenario(sc)
+    run_scenario(sc, ctrl, seed=1, duration=3.1)  # the first detection is at t = 3.00 s
+    planner = ctrl.ctx.planner
+    assert planner.detected.any()
+    ticks = np.arange(250, 420)
+    np.testing.assert_allclose(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0], atol=1e-12)
+    assert len(ctrl._predictors) >= 1
+
+
+def test_solver_exception_is_caught_counted_and_answered_with_the_fallback(monkeypatch):
+    def boom(*a, **k):
+        raise ValueError("synthetic failure")
+
+    monkeypatch.setattr(controller_mod, "minimize", boom)
+    sc = scenario_from_dict({
+        "duration": 0.3,
+        "robots": [
+            {"path": {"kind": "line", "start": [0.0, 0.0], "end": [3.0, 0.0], "duration": 6.0}, "start": [-0.1, 0.3, 0.0]},
+            {"path": {"kind": "line", "start": [0.0, 1.5], "end": [3.0, 1.5], "duration": 6.0}},
+        ],
+    })
+    res = run_scenario(sc, "mpc")
+    assert res.aborted is None and len(res.t) == 30
+    counts = res.metrics()["status_counts"]
+    assert counts.get("solver-error:fallback", 0) > 0
+    assert any("synthetic failure" in i.get("exception", "") for i in res.info)
+
+
+def test_metrics_record_the_settings_actually_used():
+    sc = load_scenario(PAPER_TOML)
+    ctrl = MPCController.from_scenario(sc, setting="paper")
+    res = run_scenario(sc, ctrl, duration=0.2)
+    summ = res.metrics()["controller_summary"]
+    assert summ["setting"] == "paper" and summ["horizon"] == 0.1 and summ["mu_used"] > 0.012
+    assert summ["tau_max"] == pytest.approx(0.055)
+    assert sum(res.metrics()["status_counts"].values()) == 20
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_corrected_mpc_keeps_both_radii_on_the_paper_scenario(seed):
-    sc = load_scenario(PAPER)
-    res = simulate(sc, MPCController.from_scenario(sc, setting="corrected"), seed=seed)
+def test_corrected_mpc_keeps_both_radii_on_the_paper_scenario():
+    """Every sample of the paper scenario is 3 ticks old (tau_ac in (0.02, 0.03]): one seed is every seed."""
+    sc = load_scenario(PAPER_TOML)
+    res = run_scenario(sc, MPCController.from_scenario(sc, setting="corrected"), seed=1)
     m = res.metrics()
     assert res.aborted is None
-    assert m["min_pair_distance"] >= sc.controller.rc1 - 1e-3, m["min_pair_distance_per_pair"]
-    assert m["min_obstacle_distance"] >= sc.controller.rc2 - 1e-3
+    assert m["time_below_rc1"] == 0.0 and m["min_pair_distance"] >= sc.controller.rc1, m["min_pair_distance_per_pair"]
+    assert m["time_below_rc2"] == 0.0 and m["min_obstacle_distance"] >= sc.controller.rc2
     # tracking error goes to zero after the last obstacle
     last = max(e["t"] for e in m["detections"])
     err = np.linalg.norm(res.errors, axis=-1).max(axis=1)
@@ -364,10 +657,8 @@ def test_corrected_mpc_keeps_both_radii_on_the_paper_scenario(seed):
     ),
 )
 def test_corrected_mpc_keeps_rc1_with_delay_jitter_and_loss():
-    import dataclasses
-
-    sc = load_scenario(PAPER)
-    net = dataclasses.replace(sc.network, delay_ac={"kind": "uniform", "low": 0.005, "high": 0.045}, loss=0.02)
+    sc = load_scenario(PAPER_TOML)
+    net = dataclasses.replace(sc.network, delay_ac=DelayModel.uniform(0.005, 0.045), loss=0.02)
     sc = dataclasses.replace(sc, network=net)
-    res = simulate(sc, MPCController.from_scenario(sc), seed=1)
-    assert res.metrics()["min_pair_distance"] >= sc.controller.rc1 - 1e-3
+    res = run_scenario(sc, MPCController.from_scenario(sc), seed=1)
+    assert res.metrics()["min_pair_distance"] >= sc.controller.rc1

@@ -279,7 +279,7 @@ def test_outage_zeroes_the_input_and_blocks_the_uplink():
 
 def _net(**kw):
     args = dict(n_robots=2, delay_ac=DelayModel.constant(0.01), delay_ca=DelayModel.constant(0.01),
-                delay_ca_bound=0.02, delta=DELTA)
+                tau_ca_bar=0.02, delta=DELTA)
     args.update(kw)
     return Network(**args)
 
@@ -292,7 +292,7 @@ def _net(**kw):
         (dict(outages=[(0, 0.3, 0.2)]), r"outages\[0\].end"),
         (dict(outages=[(2, 0.1, 0.2)]), r"outages\[0\].robot"),
         (dict(outages=[(0, 0.1)]), r"outages\[0\]"),
-        (dict(delay_ca_bound=-0.01), "delay_ca_bound"),
+        (dict(tau_ca_bar=-0.01), "tau_ca_bar"),
         (dict(delta=0.0), "delta"),
         (dict(on_missing="last"), "on_missing"),
         (dict(n_robots=0), "n_robots"),

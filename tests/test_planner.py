@@ -1,10 +1,14 @@
-"""Tests of reference.planner: desired paths and the online obstacle correction (Section 2, Fig. 3).
+"""Tests of the desired paths and the planner's online obstacle correction (Section 2, Fig. 3).
 
-Expected values come from closed forms (arc/segment geometry), dense-sampling
-oracles (rectangle boundary, closest approach), finite differences, and
-invariances (translation); the correction rule's claims (clearance, unchanged
-far away, shift along the chosen side, continuity except at documented
-head-on crossings) are checked on random paths and rectangles.
+Covers :mod:`reference.paths` (the paths of Fig. 3), :mod:`reference.clearance`
+(the shift out of a clearance zone) and :mod:`reference.planner` (the
+correction rule, sensing and knowledge state); the rectangle distance itself
+is tested in ``tests/test_geometry.py``.  Expected values come from closed
+forms (arc/segment geometry), dense-sampling oracles (closest approach, the
+zone along a ray), finite differences, and invariances (translation); the
+correction rule's claims (clearance, unchanged far away, shift along the
+chosen side, continuity except at documented head-on crossings) are checked
+on random paths and rectangles.
 """
 
 import math
@@ -16,14 +20,10 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
 from reference.exceptions import NonFiniteError, ParameterError, ShapeError
-from reference.planner import (
-    ArcPath,
-    LinePath,
-    Planner,
-    clearance_shift,
-    nearest_point,
-    rect_distance,
-)
+from reference.clearance import clearance_shift
+from reference.geometry import nearest_point, rect_distance
+from reference.paths import ArcPath, LinePath
+from reference.planner import Planner
 
 # ---------------------------------------------------------------------------
 # strategies and helpers
@@ -73,20 +73,6 @@ def make_planner(path, rects, c, order=None):
 
 def dense_times(path, n=2001):
     return np.linspace(-0.5, path.duration + 0.5, n)
-
-
-def boundary_oracle_distance(points, r, n=2001):
-    """Distance to a rectangle by dense sampling of its boundary (0 inside)."""
-    xs = np.linspace(r[0], r[2], n)
-    ys = np.linspace(r[1], r[3], n)
-    bnd = np.concatenate([
-        np.stack([xs, np.full(n, r[1])], 1), np.stack([xs, np.full(n, r[3])], 1),
-        np.stack([np.full(n, r[0]), ys], 1), np.stack([np.full(n, r[2]), ys], 1),
-    ])
-    d = np.min(np.linalg.norm(points[:, None, :] - bnd[None], axis=2), axis=1)
-    inside = (points[:, 0] >= r[0]) & (points[:, 0] <= r[2]) & (points[:, 1] >= r[1]) & (points[:, 1] <= r[3])
-    spacing = max(r[2] - r[0], r[3] - r[1]) / (n - 1)
-    return np.where(inside, 0.0, d), spacing
 
 
 def translate(path, v):
@@ -216,46 +202,11 @@ def test_bad_path_inputs_raise_naming_the_field(make, match):
 
 
 # ---------------------------------------------------------------------------
-# rectangles
+# the shift out of a clearance zone (reference.clearance)
 # ---------------------------------------------------------------------------
 
 rects = st.builds(lambda x, y, w, h: np.array([x, y, x + w, y + h]),
                   st.floats(-5, 5), st.floats(-5, 5), st.floats(0, 4), st.floats(0, 4))
-
-
-@given(rects, st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10)), min_size=1, max_size=20))
-@example(np.array([0.0, 0.0, 0.0, 0.0]), [(1.0, 1.0), (0.0, 0.0)])  # a point obstacle
-@example(np.array([0.0, 0.0, 2.0, 1.0]), [(1.0, 0.5), (2.0, 1.0), (3.0, 2.0), (-1.0, 0.5)])
-def test_rect_distance_matches_dense_boundary_oracle(r, pts):
-    p = np.array(pts)
-    d = rect_distance(p, r)
-    oracle, spacing = boundary_oracle_distance(p, r)
-    assert np.all(d >= 0)
-    assert np.all(oracle - d >= -1e-12)
-    assert np.all(oracle - d <= spacing / 2 + 1e-12)
-    nb = nearest_point(p, r)
-    np.testing.assert_allclose(np.linalg.norm(p - nb, axis=1), d, atol=1e-12)
-    assert np.all((nb[:, 0] >= r[0]) & (nb[:, 0] <= r[2]) & (nb[:, 1] >= r[1]) & (nb[:, 1] <= r[3]))
-
-
-def test_rect_distance_is_vectorized_over_points_and_rectangles():
-    r2 = np.array([[0, 0, 1, 1], [3, 0, 4, 1]], dtype=float)
-    p = np.array([[[2.0, 0.5], [0.5, 0.5]]])  # (1, 2, 2)
-    d = rect_distance(p, r2)
-    assert d.shape == (1, 2, 2)
-    np.testing.assert_allclose(d[0], [[1.0, 1.0], [0.0, 2.5]])
-    assert nearest_point(p, r2).shape == (1, 2, 2, 2)
-
-
-def test_bad_rectangles_raise_naming_the_argument():
-    with pytest.raises(ParameterError, match="rect"):
-        rect_distance([0, 0], [1, 0, 0, 1])  # xmin > xmax
-    with pytest.raises(ShapeError, match="rect"):
-        rect_distance([0, 0], [0, 0, 1])
-    with pytest.raises(ShapeError, match="points"):
-        rect_distance([0, 0, 0], [0, 0, 1, 1])
-    with pytest.raises(ParameterError, match="obstacles"):
-        Planner([LinePath((0, 0), (1, 0), 1)], [[0, 2, 1, 1]], 0.5, 1.0)
 
 
 @given(rects, st.floats(-0.3, 1.3), st.floats(-0.3, 1.3), st.floats(-math.pi, math.pi), st.floats(0.05, 3))
@@ -525,6 +476,8 @@ def test_bad_planner_inputs_raise_naming_the_argument():
         Planner([path], np.zeros((0, 4)), -0.5, 1.0)
     with pytest.raises(ShapeError, match="obstacles"):
         Planner([path], np.zeros((2, 3)), 0.5, 1.0)
+    with pytest.raises(ParameterError, match="obstacles"):
+        Planner([path], [[0, 2, 1, 1]], 0.5, 1.0)  # xmin > xmax
     with pytest.raises(ParameterError, match="paths"):
         Planner([], np.zeros((0, 4)), 0.5, 1.0)
     with pytest.raises(ParameterError, match=r"paths\[1\]"):

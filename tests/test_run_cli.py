@@ -6,7 +6,9 @@ subprocess (what a user sees); the rest call :func:`validation.run.main`, the
 same code path without the interpreter start-up (an uncaught exception there
 fails the test just as a traceback would).  Happy path: a short run writes
 ``trajectory.csv``, ``metrics.json`` and ``paths.png`` whose contents agree
-with an in-process :func:`reference.simulation.simulate` of the same file.
+with an in-process :func:`reference.assemble.run_scenario` of the same file;
+``trajectory.csv`` holds every number to the last bit (distances recomputed
+from it agree with the run's to 1e-12 m).
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reference.assemble import run_scenario
+from reference.geometry import rect_distance
 from reference.scenario import load_scenario
-from reference.simulation import simulate
+from validation.io import TRAJECTORY_COLUMNS
 from validation.run import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,7 +38,7 @@ alpha = -5.0
 k = -1.0
 [network]
 delay_ac = { kind = "uniform", low = 0.02, high = 0.03 }
-delay_ca_bound = 0.025
+tau_ca_bar = 0.025
 [[robots]]
 path = { kind = "line", start = [0.0, 0.0], end = [4.0, 0.0], duration = 4.0 }
 start = [-0.2, 0.1, 10.0]
@@ -72,7 +76,7 @@ def test_cli_missing_file_exits_2_with_one_line(tmp_path):
 
 def test_cli_bad_key_exits_2_naming_the_key_and_expected_value(tmp_path):
     f = tmp_path / "s.toml"
-    f.write_text(GOOD.replace("delay_ca_bound = 0.025", "delay_ca_bound = 0.025\nloss = 1.5"))
+    f.write_text(GOOD.replace("tau_ca_bar = 0.025", "tau_ca_bar = 0.025\nloss = 1.5"))
     r = cli(f, "--controller", "fixed", "--out", tmp_path / "o", "--quiet")
     assert r.returncode == 2
     assert one_error_line(r.stderr) == "error: network.loss: expected <= 1.0, got 1.5"
@@ -128,6 +132,20 @@ def test_unknown_controller_is_an_argparse_error(tmp_path, capsys):
 # ----------------------------------------------------------------------------- happy path
 
 
+def _read_trajectory(path, ticks, n):
+    """``trajectory.csv`` as arrays per column, shape (ticks, n) (status as strings)."""
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == TRAJECTORY_COLUMNS
+    assert len(rows) - 1 == ticks * n  # one row per robot per tick
+    cols = list(zip(*rows[1:]))
+    out = {}
+    for name, values in zip(TRAJECTORY_COLUMNS, cols):
+        conv = {"robot": int, "status": str}.get(name, float)
+        out[name] = np.array([conv(v) for v in values]).reshape(ticks, n)
+    return out
+
+
 def test_cli_run_writes_trajectory_metrics_and_figure(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(GOOD)
@@ -136,24 +154,18 @@ def test_cli_run_writes_trajectory_metrics_and_figure(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stderr == "" and r.stdout == ""  # --quiet: no bar, no summary
 
-    ref = simulate(load_scenario(f), "fixed")  # the same deterministic run, in process
+    ref = run_scenario(load_scenario(f), "fixed")  # the same deterministic run, in process
     ticks, n = ref.q.shape[:2]
-
-    with open(out / "trajectory.csv") as fh:
-        rows = list(csv.reader(fh))
-    assert ",".join(rows[0]).startswith("t,robot,x,y,theta,xd,yd")
-    assert len(rows) - 1 == ticks * n == 30 * 2  # one row per robot per tick
-    head = rows[0]
-    data = rows[1:]
-    col = {name: head.index(name) for name in ("t", "robot", "x", "y", "theta", "xd", "yd")}
-    t = np.array([float(r_[col["t"]]) for r_ in data]).reshape(ticks, n)
-    rob = np.array([int(r_[col["robot"]]) for r_ in data]).reshape(ticks, n)
-    np.testing.assert_array_equal(rob, np.tile(np.arange(n), (ticks, 1)))
-    np.testing.assert_allclose(t, np.repeat(ref.t[:, None], n, 1), atol=5e-5)  # written with 4 decimals
-    for name, arr in (("x", ref.q[..., 0]), ("y", ref.q[..., 1]), ("theta", ref.poses[..., 2]),
-                      ("xd", ref.qd[..., 0]), ("yd", ref.qd[..., 1])):
-        got = np.array([float(r_[col[name]]) for r_ in data]).reshape(ticks, n)
-        np.testing.assert_allclose(got, arr, rtol=1e-5, atol=1e-6, err_msg=name)  # written with 6 significant digits
+    assert ticks * n == 30 * 2
+    traj = _read_trajectory(out / "trajectory.csv", ticks, n)
+    np.testing.assert_array_equal(traj["robot"], np.tile(np.arange(n), (ticks, 1)))
+    # every number as the run computed it, bit for bit
+    for name, arr in (("t", np.repeat(ref.t[:, None], n, 1)), ("x", ref.q[..., 0]), ("y", ref.q[..., 1]),
+                      ("theta", ref.poses[..., 2]), ("xd", ref.qd[..., 0]), ("yd", ref.qd[..., 1]),
+                      ("ucx", ref.u_c[..., 0]), ("ucy", ref.u_c[..., 1]), ("ux", ref.u[..., 0]), ("uy", ref.u[..., 1]),
+                      ("v", ref.v), ("omega", ref.omega)):
+        np.testing.assert_array_equal(traj[name], arr, err_msg=name)
+    assert traj["status"][:, 0].tolist() == list(ref.status)
 
     m = json.loads((out / "metrics.json").read_text())
     for key in ("min_pair_distance", "min_obstacle_distance", "time_below_rc1", "time_below_rc2",
@@ -167,3 +179,28 @@ def test_cli_run_writes_trajectory_metrics_and_figure(tmp_path):
 
     png = (out / "paths.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_distances_recomputed_from_trajectory_csv_are_the_runs_to_1e_12_m(tmp_path):
+    # Eqs. (5)-(6) evaluated on the file's offset points against the run's own per-tick values: the pair
+    # distances of SimResult.pair_distances() and the obstacle distances at the plant steps on the ticks.
+    f = tmp_path / "s.toml"
+    f.write_text(GOOD)
+    sc = load_scenario(f)
+    code = main([str(f), "--controller", "fixed", "--out", str(tmp_path / "o"), "--quiet"])
+    assert code == 0
+    ref = run_scenario(sc, "fixed")
+    ticks, n = ref.q.shape[:2]
+    traj = _read_trajectory(tmp_path / "o" / "trajectory.csv", ticks, n)
+    q = np.stack([traj["x"], traj["y"]], axis=-1)  # (T, N, 2)
+    on_tick = np.searchsorted(ref.t_fine, ref.t)
+    assert np.array_equal(ref.t_fine[on_tick], ref.t)
+    pair_file = np.linalg.norm(q[:, 0] - q[:, 1], axis=-1)
+    pair_run = ref.pair_distances()[on_tick, 0]
+    assert np.abs(pair_file - pair_run).max() <= 1e-12
+    obst_file = rect_distance(q, sc.obstacles[0])
+    obst_run = ref.obstacle_distances()[on_tick]
+    assert np.abs(obst_file - obst_run).max() <= 1e-12
+    # six significant digits would not do: they move the distances by ~1e-6 m
+    rounded = np.vectorize(lambda v: float(f"{v:.6g}"))(q)
+    assert np.abs(np.linalg.norm(rounded[:, 0] - rounded[:, 1], axis=-1) - pair_run).max() > 1e-12

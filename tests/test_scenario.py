@@ -30,7 +30,7 @@ from reference.scenario import (
     scenario_from_dict,
     translate_scenario,
 )
-from reference.simulation import simulate
+from reference.assemble import run_scenario
 
 PAPER = Path(__file__).resolve().parent.parent / "validation" / "scenarios" / "paper.toml"
 
@@ -39,12 +39,12 @@ def base():
     """A valid three-robot scenario touching every table."""
     return {
         "duration": 1.0,
-        "controller": {"sampling": 0.01, "lambda": -10.0, "horizon": 0.1, "q_weight": 1.0, "rc1": 0.9, "rc2": 0.75},
+        "controller": {"delta": 0.01, "lambda": -10.0, "horizon": 0.1, "q_weight": 1.0, "rc1": 0.9, "rc2": 0.75},
         "fixed": {"alpha": -5.0, "k": -1.0},
         "network": {
             "delay_ac": {"kind": "uniform", "low": 0.02, "high": 0.03},
             "delay_ca": {"kind": "constant", "value": 0.01},
-            "delay_ca_bound": 0.025,
+            "tau_ca_bar": 0.025,
             "loss": 0.0,
             "seed": 1,
             "on_missing": "zero",
@@ -85,10 +85,10 @@ BAD = [
     (("duration",), 0.0, ["duration", "expected > 0", "0.0"]),
     (("duration",), math.nan, ["duration", "expected a finite number"]),
     (("durration",), 20.0, ["top level", "unknown key(s) durration", "expected only", "duration", "robots"]),
-    (("controller", "sampling"), 0.0, ["controller.sampling", "expected > 0"]),
+    (("controller", "delta"), 0.0, ["controller.delta", "expected > 0"]),
     (("controller", "lambda"), 1.0, ["controller.lambda", "expected < 0", "1.0"]),
     (("controller", "rc1"), -0.9, ["controller.rc1", "expected >= 0"]),
-    (("controller", "foo"), 1, ["controller", "unknown key(s) foo", "expected only", "sampling"]),
+    (("controller", "foo"), 1, ["controller", "unknown key(s) foo", "expected only", "delta"]),
     (("robots",), DELETE, ["robots", "expected at least one [[robots]]", "None"]),
     (("robots",), [], ["robots", "expected at least one [[robots]]", "[]"]),
     (("robots", 0, "path"), DELETE, ["robots[0].path", "required key missing", "arc or line"]),
@@ -111,7 +111,7 @@ BAD = [
     (("network", "delay_ac"), {"kind": "constant"}, ["network.delay_ac.value", "required key missing"]),
     (("network", "delay_ca"), {"kind": "constant", "value": -0.01}, ["network.delay_ca.value", "expected >= 0"]),
     (("network", "delay_ca"), {"kind": "trace", "values": []}, ["network.delay_ca.values", "non-empty"]),
-    (("network", "delay_ca_bound"), -0.025, ["network.delay_ca_bound", "expected >= 0"]),
+    (("network", "tau_ca_bar"), -0.025, ["network.tau_ca_bar", "expected >= 0"]),
     (("network", "seed"), 1.5, ["network.seed", "expected an integer", "1.5"]),
     (("network", "seed"), -1, ["network.seed", "expected >= 0", "-1"]),
     (("network", "on_missing"), "keep", ["network.on_missing", "'zero', 'hold'", "'keep'"]),
@@ -170,9 +170,9 @@ def test_missing_file_and_bad_toml_raise_naming_the_file(tmp_path):
 def test_bad_start_is_refused_before_the_run(start, fragments):
     data = base()
     data["robots"][0]["start"] = start
-    sc = scenario_from_dict(data)  # a valid file: the check needs the geometry, so simulate() makes it
+    sc = scenario_from_dict(data)  # a valid file: the check needs the geometry, so run_scenario() makes it
     with pytest.raises(ScenarioError) as info:
-        simulate(sc, "auxiliary", duration=0.01)
+        run_scenario(sc, "auxiliary", duration=0.01)
     msg = str(info.value)
     assert msg.startswith(fragments[0])
     for frag in fragments[1:]:
@@ -185,7 +185,7 @@ def test_defaults_are_the_paper_section4_values():
     assert (sc.controller.lam, sc.controller.horizon, sc.controller.q_weight) == (-10.0, 0.1, 1.0)
     assert (sc.controller.rc1, sc.controller.rc2) == (0.9, 0.75)
     net = sc.network
-    assert (net.delay_ac["low"] + net.delay_ac["high"]) / 2 + net.delay_ca_bound == pytest.approx(0.05)
+    assert (net.delay_ac.low + net.delay_ac.high) / 2 + net.tau_ca_bar == pytest.approx(0.05)
     assert sc.duration == 20.0 and sc.obstacles.shape == (0, 4) and sc.outages == ()
     assert sc.controller == ControllerParams() and sc.robot == RobotParams() and sc.planner == PlannerParams()
     assert sc.plant == PlantParams() and sc.network == NetworkParams()
@@ -195,7 +195,7 @@ def test_defaults_are_the_paper_section4_values():
 def test_paper_file_matches_section4_and_its_comments():
     sc = load_scenario(PAPER)
     assert sc.n_robots == 3 and sc.duration == 20.0
-    assert sc.controller == ControllerParams(sampling=0.01, lam=-10.0, horizon=0.1, q_weight=1.0, rc1=0.9, rc2=0.75)
+    assert sc.controller == ControllerParams(delta=0.01, lam=-10.0, horizon=0.1, q_weight=1.0, rc1=0.9, rc2=0.75)
     assert [p.params["radius"] for p in sc.paths] == [3.0, 4.5, 6.0]
     # the comments: rectangles of half-width 0.3 m centred at polar (6.6 m, 140 deg) and (3.75 m, 60 deg)
     for rect, (r, deg) in zip(sc.obstacles, [(6.6, 140.0), (3.75, 60.0)]):
@@ -267,3 +267,43 @@ def test_validation_does_not_mutate_the_input():
     snapshot = copy.deepcopy(data)
     scenario_from_dict(data)
     assert data == snapshot
+
+
+@pytest.mark.parametrize("section, old, new", [("controller", "sampling", "delta"), ("network", "delay_ca_bound", "tau_ca_bar")])
+def test_renamed_key_gets_an_error_that_names_the_new_key(section, old, new):
+    data = base()
+    data[section][old] = data[section].pop(new)
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data)
+    msg = str(info.value)
+    assert msg.startswith(f"{section}.{old}") and f"renamed to {section}.{new}" in msg
+
+
+def test_format_reference_in_the_repository_is_generated_from_the_declarations():
+    """``validation/scenarios/README.md`` is what ``format_reference()`` generates (``python -m validation.scenario_doc``)."""
+    from reference.scenario import format_reference
+
+    doc = PAPER.parent / "README.md"
+    assert doc.read_text() == format_reference()
+
+
+def test_format_reference_lists_every_declared_key_with_its_default():
+    from dataclasses import fields
+
+    from reference.options import describe
+    from reference.scenario import SECTIONS, format_reference
+
+    text = format_reference()
+    for name, cls in SECTIONS.items():
+        for row, f in zip(describe(cls), fields(cls)):
+            assert f"| `{row.key}` |" in text, (name, row.key)
+        assert f"## `[{name}]`" in text
+    assert "| `lambda` | `-10` | 1/s |" in text  # the file key, not the field name
+
+
+@given(st.sampled_from(sorted(k for k in ("delta", "horizon", "q_weight", "rc1", "rc2"))), st.floats(0.01, 10.0))
+def test_every_controller_key_round_trips_through_the_parser(key, value):
+    data = base()
+    data["controller"][key] = value
+    sc = scenario_from_dict(data)
+    assert getattr(sc.controller, key) == value

@@ -42,7 +42,8 @@ from reference import kinematics
 from reference.error_dynamics import DiscreteDelayModel, predict, zoh_discretize
 from reference.plant import KinematicPlant
 from reference.scenario import permute_scenario, scenario_from_dict, translate_scenario
-from reference.simulation import FixedController, simulate
+from reference.assemble import run_scenario
+from reference.basic import FixedController
 
 H = 1e-3  # plant step [s]: the 1-ms bound, default [plant] step
 LAM = -10.0  # lambda [1/s], Section 4
@@ -57,7 +58,7 @@ def const(value):
     return {"kind": "constant", "value": value}
 
 
-NO_DELAY = {"delay_ac": const(0.0), "delay_ca": const(0.0), "delay_ca_bound": 0.0}
+NO_DELAY = {"delay_ac": const(0.0), "delay_ca": const(0.0), "tau_ca_bar": 0.0}
 
 
 def line(start, end, duration):
@@ -171,10 +172,10 @@ def test_without_delay_error_follows_expm_of_lambda_plus_K():
     # Sampling at the plant step (delta = h = 1 ms), no delay anywhere: u_c = K e(t_n) held for one
     # step, so per step E <- (I + h A) E + r_n with A = kron(Lambda + K, I_2) and r_n the arc defect.
     alpha, k = -5.0, -1.0
-    sc = make(three_lines(OFF_PATH), 0.5, controller={"sampling": H}, network=NO_DELAY,
+    sc = make(three_lines(OFF_PATH), 0.5, controller={"delta": H}, network=NO_DELAY,
               fixed={"alpha": alpha, "k": k})
     plant = RecordingPlant(3)
-    res = simulate(sc, "fixed", plant=plant)
+    res = run_scenario(sc, "fixed", plant=plant)
     assert res.aborted is None and set(res.status) == {"fixed"}
 
     # the initial error is the start pose's offset point (Eq. (2)) minus the path's start
@@ -218,7 +219,7 @@ def test_outage_error_decays_at_rate_lambda():
     ]
     outages = [{"robot": 0, "start": 0.0, "end": 5.0}, {"robot": 1, "start": 0.0, "end": 5.0}]
     sc = make(robots, 1.0, outages=outages, fixed={"alpha": -5.0, "k": -1.0})
-    res = simulate(sc, "fixed")
+    res = run_scenario(sc, "fixed")
     assert res.aborted is None
     assert np.all(res.u_c_applied[:, :2] == 0.0)  # u_c = 0 during the outage (Eq. (11))
     assert np.any(res.u_c_applied[:, 2] != 0.0)
@@ -254,14 +255,14 @@ def zoh_1khz(model, h=H):
     def z(s):
         return (1 + lam * h) ** round(s / h)
 
-    return DiscreteDelayModel(lam, model.delta, model.tau_act, model.m, model.eps,
+    return DiscreteDelayModel(lam, model.delta, model.tau_ca_bar, model.m, model.eps,
                               z(model.delta), (z(model.delta - model.eps) - 1) / lam,
                               (z(model.delta) - z(model.delta - model.eps)) / lam)
 
 
 def delayed_scenario(bound):
     # constant tau_ac = 2 delta: the controller's newest sample is always m_meas = 2 ticks old
-    net = {"delay_ac": const(0.02), "delay_ca": const(0.01), "delay_ca_bound": bound}
+    net = {"delay_ac": const(0.02), "delay_ca": const(0.01), "tau_ca_bar": bound}
     return make(three_lines(OFF_PATH), 1.0, network=net, fixed={"alpha": [-5.0, -4.0, -6.0], "k": [[0, -1, -0.5], [-1, 0, -1], [-2, -1, 0]]})
 
 
@@ -277,7 +278,7 @@ def predicted(sc, model, E0, m_meas):
 def test_loop_is_the_discrete_model_of_remark1_with_single_integrator_plant(bound):
     sc = delayed_scenario(bound)
     ctrl = SpyController(sc.fixed_alpha, sc.fixed_k)
-    res = simulate(sc, ctrl, plant=SingleIntegratorPlant())
+    res = run_scenario(sc, ctrl, plant=SingleIntegratorPlant())
     assert res.aborted is None
     ages = np.array(ctrl.ages)[2:]
     np.testing.assert_allclose(ages, 0.02, atol=1e-12)  # constant measurement age: 2 ticks at every tick
@@ -293,7 +294,7 @@ def test_loop_is_the_discrete_model_of_remark1_with_single_integrator_plant(boun
 def test_controller_prediction_matches_simulated_unicycles(bound):
     sc = delayed_scenario(bound)
     plant = RecordingPlant(3)
-    res = simulate(sc, "fixed", plant=plant)
+    res = run_scenario(sc, "fixed", plant=plant)
     assert res.aborted is None
     exact = zoh_discretize(LAM, DELTA, bound, 3)  # what the controller predicts with
     one_k = zoh_1khz(exact)
@@ -339,10 +340,10 @@ def late_packets(seed, n_robots, ticks, low, high, bound):
 @pytest.mark.parametrize("bound", [0.02, 0.025])
 def test_applied_input_is_the_one_sent_ceil_bound_over_delta_ticks_earlier(bound, on_missing):
     high = 0.04  # actual downlink delay uniform on [0, 0.04] s: some packets are later than the bound
-    net = {"delay_ca": {"kind": "uniform", "low": 0.0, "high": high}, "delay_ca_bound": bound,
+    net = {"delay_ca": {"kind": "uniform", "low": 0.0, "high": high}, "tau_ca_bar": bound,
            "on_missing": on_missing, "seed": 7}
     sc = make(three_lines(OFF_PATH)[:2], 0.6, network=net)
-    res = simulate(sc, "fixed")
+    res = run_scenario(sc, "fixed")
     ticks = len(res.t)
     late = late_packets(7, 2, ticks, 0.0, high, bound)
     assert res.network_stats["downlink"]["late"] == late.sum() > 0  # the reconstruction is the network's
@@ -370,8 +371,8 @@ def obstacle_scenario(**tables):
 def test_translating_the_scenario_translates_the_results():
     sc = obstacle_scenario()
     off = np.array([100.0, -37.5])
-    a = simulate(sc, "fixed")
-    b = simulate(translate_scenario(sc, off), "fixed")
+    a = run_scenario(sc, "fixed")
+    b = run_scenario(translate_scenario(sc, off), "fixed")
     assert a.aborted is None and b.aborted is None and len(a.events) > 0
     # positions of ~1e2 m carry ~1e-14 m of rounding per operation; 1e-9 m is far above its growth
     atol = 1e-9
@@ -398,14 +399,14 @@ def test_permuting_the_robots_permutes_the_results(delays):
     # applied at t_sent + taubar_ca -- the loop sees the same thing whatever the draw.  (A range that
     # straddles a tick, or loss > 0, keeps the invariance only in distribution.)
     if delays == "constant":
-        net = {"delay_ac": const(0.02), "delay_ca": const(0.01), "delay_ca_bound": 0.025}
+        net = {"delay_ac": const(0.02), "delay_ca": const(0.01), "tau_ca_bar": 0.025}
     else:
-        net = {"delay_ac": {"kind": "uniform", "low": 0.02, "high": 0.03}, "delay_ca_bound": 0.025}
+        net = {"delay_ac": {"kind": "uniform", "low": 0.02, "high": 0.03}, "tau_ca_bar": 0.025}
     fixed = {"alpha": [-5.0, -4.0, -6.0], "k": [[0, -1, -0.5], [-1, 0, -1], [-2, -1, 0]]}  # no symmetry
     sc = obstacle_scenario(network=net, fixed=fixed)
     order = [2, 0, 1]
-    a = simulate(sc, "fixed")
-    b = simulate(permute_scenario(sc, order), "fixed")
+    a = run_scenario(sc, "fixed")
+    b = run_scenario(permute_scenario(sc, order), "fixed")
     assert a.aborted is None and b.aborted is None
     atol = 1e-9  # the sums of K @ e run in another order: rounding only
     for name in ("q", "qd", "u_c", "u_c_applied", "u", "q_fine"):
@@ -422,8 +423,8 @@ def test_permuting_the_robots_permutes_the_results(delays):
 def test_fixed_controller_with_zero_gains_is_the_auxiliary_controller():
     # u_c = 0 * e = 0 exactly, so the two loops do the same float operations: identical trajectories
     sc = obstacle_scenario(fixed={"alpha": 0.0, "k": 0.0})
-    a = simulate(sc, "fixed")
-    b = simulate(sc, "auxiliary")
+    a = run_scenario(sc, "fixed")
+    b = run_scenario(sc, "auxiliary")
     assert np.all(a.u_c == 0.0)
     for name in ("poses", "q", "qd", "u_c_applied", "u_a", "u", "v", "omega", "q_fine", "qd_fine"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
@@ -444,7 +445,7 @@ def test_metrics_are_measured_over_every_plant_step():
     # two robots crossing at ~2.8 m/s relative speed: the closest approach falls between ticks
     robots = [robot(line((0.0, 0.0), (4.0, 0.0), 2.0)), robot(line((2.0, -1.8035), (2.0, 2.1965), 2.0))]
     sc = make(robots, 1.2, obstacles=[{"rect": [3.0, 0.5, 3.4, 0.9]}])
-    res = simulate(sc, "fixed")
+    res = run_scenario(sc, "fixed")
     m = res.metrics()
     ticks = len(res.t)
     assert len(res.t_fine) == ticks * round(DELTA / H)
@@ -506,8 +507,8 @@ def test_a_run_that_stops_midway_keeps_its_results(kind):
         ctrl = FailingController(sc.fixed_alpha, sc.fixed_k, N, RuntimeError("solver exploded"))
     else:
         ctrl = InterruptWhileRecording(sc.fixed_alpha, sc.fixed_k, N)
-    part = simulate(sc, ctrl)
-    full = simulate(sc, "fixed", duration=(N + 3) * DELTA)
+    part = run_scenario(sc, ctrl)
+    full = run_scenario(sc, "fixed", duration=(N + 3) * DELTA)
     assert part.aborted is not None
     assert ("RuntimeError" in part.aborted and "solver exploded" in part.aborted) if kind == "exception" \
         else part.aborted.startswith("interrupted")

@@ -22,7 +22,7 @@ from matplotlib.animation import PillowWriter
 from matplotlib.patches import Circle
 
 from . import plotting
-from .figures import cli_parser, label, paper_scenario, quick_duration, run
+from .common import cli_parser, label, paper_scenario, quick_duration, run
 from .io import write_json
 from .plotting import colour, plt
 

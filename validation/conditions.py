@@ -168,7 +168,7 @@ def _report(m):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m validation.conditions", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="figures", help="output directory (default: figures)")
     parser.add_argument("--quick", action="store_true", help="coarser grid for the region plot")
     args = parser.parse_args()

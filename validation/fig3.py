@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
+from reference.assemble import build_paths, build_planner, initial_poses
+from reference.geometry import rect_distance
 from reference.kinematics import offset_point
-from reference.planner import rect_distance
-from reference.simulation import build_paths, build_planner, initial_poses
 
 from . import plotting
-from .figures import cli_parser, paper_scenario, quick_duration
+from .common import cli_parser, desired_windows, paper_scenario, quick_duration
 from .io import write_json
 from .plotting import colour, plt
 
@@ -72,7 +72,7 @@ def planner_run(scenario, duration=None):
     PlannerRun
     """
     planner = build_planner(scenario)
-    delta = scenario.controller.sampling
+    delta = scenario.controller.delta
     ticks = int(round((scenario.duration if duration is None else duration) / delta))
     t = np.arange(ticks) * delta
     qd = np.empty((ticks, scenario.n_robots, 2))
@@ -80,24 +80,6 @@ def planner_run(scenario, duration=None):
         planner.sense(tk, planner.desired(tk)[0])
         qd[k] = planner.desired(tk)[0]
     return PlannerRun(t, qd, planner.desired_series(t)[0], planner.detections)
-
-
-def below_windows(t, d, threshold):
-    """Maximal runs of samples with ``d < threshold``: list of dicts ``start, end, t_min, d_min`` [s], [m]."""
-    below = np.asarray(d) < threshold
-    out = []
-    k = 0
-    while k < len(below):
-        if not below[k]:
-            k += 1
-            continue
-        j = k
-        while j + 1 < len(below) and below[j + 1]:
-            j += 1
-        m = k + int(np.argmin(d[k:j + 1]))
-        out.append({"start": float(t[k]), "end": float(t[j]), "t_min": float(t[m]), "d_min": float(d[m])})
-        k = j + 1
-    return out
 
 
 def desired_conflicts(pr, rc1):
@@ -114,13 +96,7 @@ def desired_conflicts(pr, rc1):
     list of dict
         ``pair`` (i, j), ``start``, ``end``, ``t_min``, ``d_min``, sorted by start.
     """
-    n = pr.qd.shape[1]
-    out = []
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = np.linalg.norm(pr.qd[:, i] - pr.qd[:, j], axis=-1)
-            out += [dict(pair=(i, j), **w) for w in below_windows(pr.t, d, rc1)]
-    return sorted(out, key=lambda w: w["start"])
+    return desired_windows(pr.t, pr.qd, rc1)
 
 
 def compute(scenario, duration=None):
@@ -142,7 +118,7 @@ def compute(scenario, duration=None):
         return float(min(rect_distance(q, r).min() for r in obst))
 
     return pr, {
-        "duration": float(pr.t[-1] + scenario.controller.sampling),
+        "duration": float(pr.t[-1] + scenario.controller.delta),
         "rc1": rc1,
         "rc2": scenario.controller.rc2,
         "sensing_range": scenario.planner.sensing_range,
@@ -178,7 +154,7 @@ def draw(scenario, pr, metrics, path):
         ax.plot(*q0[i], "o", ms=11, mfc="white", mec=colour(i), mew=2, zorder=6, label="start" if i == 0 else None)
         ax.annotate(f"robot {i}", q0[i], xytext=(0, -16), textcoords="offset points", ha="center", fontsize=8, color=colour(i))
     for k, d in enumerate(metrics["detections"]):
-        idx = int(round(d["t"] / scenario.controller.sampling))
+        idx = int(round(d["t"] / scenario.controller.delta))
         p = pr.qd[idx, d["robot"]]
         ax.plot(*p, "kx", ms=7, mew=1.5, zorder=7, label="detection (robot's desired point)" if k == 0 else None)
         ax.annotate(f"t = {d['t']:.2f} s", p, xytext=(6, -10 if k % 2 else 6), textcoords="offset points", fontsize=7)

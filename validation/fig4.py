@@ -45,12 +45,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reference.planner import rect_distance
-from reference.simulation import build_paths
+from reference.assemble import build_paths
+from reference.geometry import rect_distance
 
 from . import plotting
-from .fig3 import below_windows
-from .figures import cli_parser, label, metrics_line, paper_scenario, quick_duration, run
+from .common import cli_parser, desired_windows, label, metrics_line, paper_scenario, quick_duration, run
 from .io import write_json
 from .plotting import colour, plt
 
@@ -75,18 +74,14 @@ def conflicts(res):
         detection caused it: the last one detected by either robot before the start) and ``detected_by``
         (the robots that detected that obstacle, with the detection times).
     """
-    rc1 = res.scenario.controller.rc1
-    n = res.qd.shape[1]
     out = []
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = np.linalg.norm(res.qd[:, i] - res.qd[:, j], axis=-1)
-            for w in below_windows(res.t, d, rc1):
-                before = [e for e in res.events if e[1] in (i, j) and e[0] <= w["start"]]
-                k = before[-1][2] if before else None
-                by = {int(r): float(t) for t, r, o in res.events if o == k}
-                out.append(dict(pair=(i, j), obstacle=k, detected_by=by, **w))
-    return sorted(out, key=lambda w: w["start"])
+    for w in desired_windows(res.t, res.qd, res.scenario.controller.rc1):
+        i, j = w["pair"]
+        before = [e for e in res.events if e[1] in (i, j) and e[0] <= w["start"]]
+        k = before[-1][2] if before else None
+        by = {int(r): float(t) for t, r, o in res.events if o == k}
+        out.append(dict(w, obstacle=k, detected_by=by))
+    return out
 
 
 def track_measures(res, paths):

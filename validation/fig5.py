@@ -10,64 +10,19 @@ optional extra ``pip install -e '.[physics]'``) and the agreement is measured:
 the same scenario, the same controller (corrected MPC of Eqs. (21)-(25),
 :mod:`reference.mpc`) and the same network seed run once on the MuJoCo plant
 and once on the kinematic plant of Eq. (1), through the one simulator
-(:func:`reference.simulation.simulate`).
+(:func:`reference.assemble.run_scenario`).
 
-Why the scenario is scaled
---------------------------
-The paper's scenario cannot be driven by a Khepera III: its outer robot needs
-``6 pi / 18 = 1.05`` m/s on its arc and the planner's detours up to about
-2.5 m/s, while the Khepera III tops out at ``r w_max = 0.405`` m/s
-(:class:`reference.physics.KheperaParams`).  The paper does not say how it
-ran Fig. 5.  We run the paper scenario (``validation/scenarios/paper.toml``)
-scaled by :func:`scale_scenario_dict` as ``validation/scenarios/fig5.toml``:
-
-* **lengths x s** (``s =`` :data:`SPACE_SCALE`): path centres and radii,
-  obstacles, ``Rc1``, ``Rc2``, the offset ``d`` of Eq. (2), the planner's
-  sensing range and clearance, start positions, and the MPC's length-valued
-  settings (constraint margin, pruning and coupling distances, feasibility
-  tolerance; the gain penalty, which weighs ``||K||^2`` against ``||E||^2``,
-  by ``s^2``).  Eq. (13) is linear and Eqs. (5)-(6), (23)-(28) are
-  homogeneous in length, and with ``d`` scaled the heading dynamics of Eq. (3)
-  are unchanged (``omega = u_perp / d``): on the kinematic plant the scaled
-  run is *exactly* the paper run shrunk by ``s`` (tested with ``c = 1``).
-  What changes is the robot body (radius 0.064 m, not scaled): it is
-  relatively larger.  The ``Rc1`` disc must stay larger than the body,
-  otherwise the robots touch before Eq. (5) binds: two offset points
-  ``Rc1`` apart put the body centres at least ``Rc1 - 2 d = 0.7 s`` (paper
-  units 0.9 - 2 x 0.1) apart, the bodies touch at 0.128 m, so ``s >= 0.183``
-  is needed even head-on; with ``s = 0.25`` the worst case leaves 4.7 cm and
-  side by side (the formation) 9.7 cm.  Shrinking alone would need
-  ``s ~ 0.15`` for the detours, below that bound.
-* **time x c** (``c =`` :data:`TIME_SCALE`): path durations, the run
-  duration, outage windows.  Speeds scale by ``s / c`` (1.05 -> 0.13 m/s on
-  the outer arc).  ``lambda = -10 1/s``, the delays (0.05 s), the sampling
-  interval ``delta`` and the MPC's horizon are *not* stretched: they are the
-  paper's controller, and stretching them would be running another one.  So
-  time stretching changes the ratio of delay and bandwidth to the motion: in
-  the 0.05 s delay a robot now moves ``c`` times less, relative to the
-  geometry, and the conflicts develop ``c`` times slower than the controller's
-  horizon.  That makes the scaled scenario somewhat easier than the paper's;
-  it is the price of a top speed 2.6 times below the paper's cruise speed.
-
-What does not scale away: the planner makes the desired point *jump* at each
-detection (Section 2, :mod:`reference.planner`); ``u = lambda e`` then points
-sideways and Eq. (3) asks ``omega = u_perp / d``, about 30 1/s in the paper
-run, whatever ``s`` and ``c`` (jump and ``d`` scale together, ``lambda`` is
-fixed).  A Khepera turns on the spot at most at 8.8 rad/s, so the wheels
-saturate for a fraction of a second after each detection.  The saturation
-rule of :func:`reference.physics.wheel_speeds_from_unicycle` scales both
-wheels, which keeps the direction of the offset point's velocity.  The run
-measures how long the wheels saturate (:func:`saturation_metrics`).
+The scenario is the paper's scaled to what a Khepera III can drive
+(``validation/scenarios/fig5.toml``; why and how: :mod:`validation.scaling`).
 
 The controller
 --------------
 The corrected MPC (``make_controller("mpc", scenario, setting="corrected")``)
 with one override, :data:`MPC_OVERRIDES`: its per-tick wall-time guard is
 lifted, so only the deterministic per-tick budget (iterations, evaluations)
-ends a solve and both runs are reproducible whatever the machine's load.
-(Under a 35 ms wall-time cap, on a loaded 2-core machine, the scaled conflict
-was lost on the kinematic plant: the MuJoCo-kinematic difference would then
-measure the load, not the plants.)
+ends a solve and both runs are reproducible whatever the machine's load
+(under a wall-time cap the MuJoCo-kinematic difference would measure the
+machine's load, not the plants).
 
 Measured, per run (offset points over every plant step unless said)
 -------------------------------------------------------------------
@@ -75,429 +30,67 @@ minimum pair and obstacle distances of the offset points (Eqs. (5), (6)) and
 of the bodies (circle-to-circle, circle-to-box clearance), tracking error
 (final, RMS), physical contacts in MuJoCo (robot-robot, robot-box, body on
 the floor), wheel saturation (time fraction; for the kinematic run: how
-often its commands would exceed the Khepera's wheels), and the largest
-distance between the MuJoCo and the kinematic offset points at the same tick
-(and when).  Writes ``DIR/fig5.png`` (snapshots drawn from the MuJoCo state,
-the kinematic trajectories dashed) and ``DIR/fig5.json``.
+often its commands would exceed the Khepera's wheels), the largest and the
+RMS distance between the MuJoCo and the kinematic offset points at the same
+tick, and the largest once the detection transients have settled
+(:func:`settle_after_jump`; :mod:`validation.measures`).  Writes
+``DIR/fig5.png`` (snapshots drawn from the MuJoCo state, the kinematic
+trajectories dashed) and ``DIR/fig5.json``.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import textwrap
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
+from matplotlib.patches import Circle, FancyBboxPatch, Rectangle
 
-from reference.physics import KheperaParams, wheel_speeds_from_unicycle
-from reference.planner import rect_distance
+from reference.assemble import make_controller, run_scenario
+from reference.physics import KheperaParams
 from reference.plant import KinematicPlant
 from reference.scenario import load_scenario
-from reference.simulation import make_controller, simulate
 
 from . import plotting
-from .figures import QUICK_DURATION, cli_parser, scenario_path
+from .common import QUICK_DURATION, cli_parser
 from .io import write_json
+from .measures import RecordingPlant, conflict_windows, deviation_metrics, run_metrics, settled_deviation
 from .plotting import colour, plt
+from .scaling import SCENARIO_FILE, TIME_SCALE, fig5_scenario, paper_dict, scale_scenario_dict, scaling_info
 
-SCENARIO_FILE = "fig5.toml"  # validation/scenarios/fig5.toml: paper.toml scaled (this module's docstring)
-PAPER_FILE = "paper.toml"
-SPACE_SCALE = 0.25  # [-] s: lengths of paper.toml times s (why: module docstring)
-TIME_SCALE = 2.0  # [-] c: durations of paper.toml times c
 CONTROLLER = ("mpc", "corrected")
 # Overrides of the corrected MPC for Fig. 5: its per-tick wall-time guard is lifted, so only the
 # deterministic per-tick budget (maxiter, max_evals) ends a solve and a loaded machine cannot change
-# the answer.  Measured before reference.mpc had that budget (35 ms wall-time cap): on 2 busy cores
-# the scaled conflict was lost on the kinematic plant (pair 1-2 at its desired 0.169 m), and the
-# MuJoCo-kinematic difference would have measured the load, not the plants.
+# the answer.
 MPC_OVERRIDES = {"time_budget": 10.0}  # [s] per tick; never reached (largest solve measured 0.26 s)
 INSTALL_HINT = "MuJoCo is an optional extra: install it with  pip install -e '.[physics]'"
-
-# Keys of the MPC settings (reference.mpc.MPCSettings) that are lengths [m] (scale by s), and the
-# one weighing ||K||^2 against the stage cost ||E||^2 [m^2] (scales by s^2).  The time-valued
-# settings (horizon, block, time_budget) belong to the controller's clock and are not stretched.
-MPC_LENGTH_KEYS = ("margin", "prune", "couple", "feas_tol")
-MPC_AREA_KEYS = ("gain_penalty",)
+# [s] After a detection jump the Khepera's wheels saturate for up to 0.5 s (measured on the full run:
+# four windows of 0.15-0.5 s), then the error decays under Eq. (11) with time constant 1 / |lambda|
+# = 0.1 s; 0.5 s + 5 / |lambda| leaves e^-5 < 1 % of the transient.
+SATURATION_WINDOW = 0.5
 
 
-# ----------------------------------------------------------------------------- the scaled scenario
-
-
-def _mpc_table(paper):
-    """The paper scenario's ``[mpc]`` table completed with the current settings' values of the scaled keys."""
-    from reference.mpc import settings_for
-
-    table = dict(paper.get("mpc", {}))
-    st = settings_for(table.get("setting"), {k: v for k, v in table.items()})
-    for key in MPC_LENGTH_KEYS + MPC_AREA_KEYS:
-        table.setdefault(key, getattr(st, key))
-    return table
-
-
-def scale_scenario_dict(paper, space=SPACE_SCALE, time_=TIME_SCALE, plant="mujoco"):
-    """The paper scenario with lengths times ``space`` and durations times ``time_`` (Section 4, Fig. 5).
-
-    Implements the scaling of this module's docstring on a parsed scenario
-    (the TOML dictionary of :mod:`reference.scenario`): path centres, radii,
-    end points, start positions, obstacles, ``Rc1``, ``Rc2``, ``d``, the
-    planner's sensing range and clearance, optional ``v_max`` (``x s / c``)
-    and ``omega_max`` (``/ c``), the MPC's length settings (``x s``) and gain
-    penalty (``x s^2``) are scaled; path durations, the run duration and
-    outage windows are stretched; ``lambda``, the delays, ``delta``, ``Tp``
-    and the gains of ``[fixed]`` (all in seconds or 1/s of the controller's
-    clock) are kept.
+def settle_after_jump(scenario):
+    """Time after a detection beyond which its transient has settled [s]: :data:`SATURATION_WINDOW` + 5 / |lambda|.
 
     Parameters
     ----------
-    paper : dict
-        A scenario as parsed from TOML (e.g. ``validation/scenarios/paper.toml``).
-    space : float
-        ``s > 0``, length factor.
-    time_ : float
-        ``c > 0``, duration factor.
-    plant : str
-        ``[plant] kind`` of the result (``"mujoco"`` for Fig. 5).
-
-    Returns
-    -------
-    dict
-        A new scenario dictionary (``paper`` is not modified).
-    """
-    from reference.exceptions import ParameterError
-
-    s, c = float(space), float(time_)
-    if not (math.isfinite(s) and s > 0):
-        raise ParameterError(f"space: expected a finite factor > 0, got {space!r}")
-    if not (math.isfinite(c) and c > 0):
-        raise ParameterError(f"time_: expected a finite factor > 0, got {time_!r}")
-
-    def xs(v):
-        return [float(x) * s for x in v]
-
-    out = {}
-    out["duration"] = float(paper.get("duration", 20.0)) * c
-    ctrl = dict(paper.get("controller", {}))
-    for key, default in (("rc1", 0.9), ("rc2", 0.75)):
-        ctrl[key] = float(ctrl.get(key, default)) * s
-    out["controller"] = ctrl
-    if "fixed" in paper:
-        out["fixed"] = dict(paper["fixed"])
-    if "network" in paper:
-        out["network"] = dict(paper["network"])
-    robot = dict(paper.get("robot", {}))
-    robot["d"] = float(robot.get("d", 0.1)) * s
-    if "v_max" in robot:
-        robot["v_max"] = float(robot["v_max"]) * s / c
-    if "omega_max" in robot:
-        robot["omega_max"] = float(robot["omega_max"]) / c
-    out["robot"] = robot
-    pl = dict(paper.get("planner", {}))
-    for key, default in (("sensing_range", 0.95), ("clearance", 1.0)):
-        pl[key] = float(pl.get(key, default)) * s
-    out["planner"] = pl
-    pt = dict(paper.get("plant", {}))
-    pt["kind"] = plant
-    out["plant"] = pt
-    mpc = _mpc_table(paper)
-    for key in MPC_LENGTH_KEYS:
-        mpc[key] = float(mpc[key]) * s
-    for key in MPC_AREA_KEYS:
-        mpc[key] = float(mpc[key]) * s * s
-    out["mpc"] = mpc
-    if "baseline" in paper:
-        out["baseline"] = dict(paper["baseline"])
-    robots = []
-    for r in paper["robots"]:
-        path = dict(r["path"])
-        for key in ("center", "start", "end"):
-            if key in path:
-                path[key] = xs(path[key])
-        if "radius" in path:
-            path["radius"] = float(path["radius"]) * s
-        path["duration"] = float(path["duration"]) * c
-        new = {"path": path}
-        if "start" in r:
-            x, y, th = r["start"]
-            new["start"] = [float(x) * s, float(y) * s, float(th)]
-        robots.append(new)
-    out["robots"] = robots
-    out["obstacles"] = [{"rect": xs(o["rect"])} for o in paper.get("obstacles", [])]
-    if "outages" in paper:
-        out["outages"] = [dict(o, start=float(o["start"]) * c, end=float(o["end"]) * c) for o in paper["outages"]]
-    return out
-
-
-def paper_dict():
-    """``validation/scenarios/paper.toml`` as a parsed TOML dictionary (Section 4)."""
-    return tomllib.loads(scenario_path(PAPER_FILE).read_text())
-
-
-def fig5_scenario():
-    """The Fig. 5 scenario, ``validation/scenarios/fig5.toml`` (paper.toml scaled; Section 4)."""
-    import importlib.resources
-
-    with importlib.resources.as_file(scenario_path(SCENARIO_FILE)) as p:
-        return load_scenario(p)
-
-
-# ----------------------------------------------------------------------------- recording the plant
-
-
-class RecordingPlant:
-    """A plant wrapper recording, at every plant step, what Fig. 5 measures (Section 4).
-
-    Delegates the plant interface (``max_step``, ``reset``, ``step``,
-    ``poses``) of :mod:`reference.plant` to ``plant`` and records after each
-    :meth:`step`: the time, the poses ``(N, 3)`` (wheel-axis centre, heading;
-    Eq. (1)), the step length, the ratio ``max(|w_R|, |w_L|) / w_max`` of the
-    *unsaturated* wheel speeds the command ``(v, omega)`` asks of a robot with
-    ``params`` (Fig. 1 differential drive; > 1 means saturated), and, when the
-    plant has ``contact_count`` (:class:`reference.physics.MujocoPlant`), its
-    contacts.
-
-    Parameters
-    ----------
-    plant : Plant
-    params : reference.physics.KheperaParams
-        The robot whose wheel limits define saturation.
-    """
-
-    def __init__(self, plant, params=KheperaParams()):
-        self.plant = plant
-        self.params = params
-        self.max_step = plant.max_step
-        self._contacts = hasattr(plant, "contact_count")
-        self._clear()
-
-    def _clear(self):
-        self.t_rec, self.poses_rec, self.dt_rec, self.ratio_rec, self.contact_rec = [], [], [], [], []
-        self._t = 0.0
-
-    def reset(self, poses):
-        """Reset the wrapped plant to ``poses`` (Eq. (1)) and clear the records."""
-        self.plant.reset(poses)
-        self._clear()
-        self.t_rec.append(0.0)
-        self.poses_rec.append(self.plant.poses)
-
-    @property
-    def poses(self):
-        """The wrapped plant's poses (N, 3) (Eq. (1))."""
-        return self.plant.poses
-
-    def step(self, v, omega, dt):
-        """Step the wrapped plant (Eq. (3) commands held ``dt`` s) and record the new state (Section 4)."""
-        w = wheel_speeds_from_unicycle(v, omega, self.params, saturate=False)
-        self.ratio_rec.append(np.abs(w).max(axis=1) / self.params.max_wheel_speed)
-        self.dt_rec.append(float(dt))
-        self.plant.step(v, omega, dt)
-        self._t += float(dt)
-        self.t_rec.append(self._t)
-        self.poses_rec.append(self.plant.poses)
-        if self._contacts:
-            c = self.plant.contact_count()
-            self.contact_rec.append((c["robot_robot"], c["robot_obstacle"], c["chassis_floor"]))
-
-    def arrays(self):
-        """The records as arrays: ``t`` (F+1,), ``poses`` (F+1, N, 3), ``dt`` (F,), ``ratio`` (F, N), ``contacts`` (F, 3)."""
-        n = len(self.poses_rec[0]) if self.poses_rec else 0
-        return {
-            "t": np.asarray(self.t_rec, float),
-            "poses": np.asarray(self.poses_rec, float).reshape(-1, n, 3),
-            "dt": np.asarray(self.dt_rec, float),
-            "ratio": np.asarray(self.ratio_rec, float).reshape(-1, n),
-            "contacts": np.asarray(self.contact_rec, int).reshape(-1, 3) if self._contacts else None,
-        }
-
-
-# ----------------------------------------------------------------------------- metrics
-
-
-def _intervals(mask, t0, t1, min_gap=0.0):
-    """Merge a boolean step mask with step start/end times into ``[(start, end), ...]`` intervals."""
-    out = []
-    idx = np.flatnonzero(mask)
-    if idx.size == 0:
-        return out
-    breaks = np.flatnonzero(np.diff(idx) > 1)
-    starts = np.r_[idx[0], idx[breaks + 1]]
-    ends = np.r_[idx[breaks], idx[-1]]
-    for a, b in zip(starts, ends):
-        s, e = float(t0[a]), float(t1[b])
-        if out and s - out[-1][1] <= min_gap:
-            out[-1][1] = e
-        else:
-            out.append([s, e])
-    return out
-
-
-def saturation_metrics(rec):
-    """How long the wheels of each robot saturate (Section 4, Fig. 5; saturation rule of Fig. 1's drive).
-
-    Parameters
-    ----------
-    rec : dict
-        :meth:`RecordingPlant.arrays`.
-
-    Returns
-    -------
-    dict
-        ``fraction``: time fraction over robots and time with a wheel command
-        beyond ``w_max``; ``fraction_per_robot``; ``time_any`` [s] with at
-        least one robot saturated; ``peak_ratio``: largest requested
-        ``max(|w|) / w_max``; ``intervals``: merged windows ``[start, end]``
-        [s] (gaps below 0.05 s bridged) with any robot saturated, at most 30.
-    """
-    dt, ratio = rec["dt"], rec["ratio"]
-    total = float(dt.sum())
-    sat = ratio > 1.0
-    per = (sat * dt[:, None]).sum(axis=0) / total if total > 0 else np.zeros(ratio.shape[1])
-    anyrob = sat.any(axis=1)
-    iv = _intervals(anyrob, rec["t"][:-1], rec["t"][1:], min_gap=0.05)
-    return {
-        "fraction": float(per.mean()),
-        "fraction_per_robot": [float(x) for x in per],
-        "time_any": float(dt[anyrob].sum()),
-        "peak_ratio": float(ratio.max()) if ratio.size else 0.0,
-        "n_intervals": len(iv),
-        "intervals": iv[:30],
-    }
-
-
-def body_metrics(rec, obstacles, body_radius):
-    """Clearances of the robot bodies (circles of ``body_radius`` at the wheel-axis centre; Section 4, Fig. 5).
-
-    Pair clearance ``||r_i - r_j|| - 2 R`` (circle to circle) and obstacle
-    clearance ``dist(r_i, rectangle) - R`` (circle to box; negative values
-    are penetration depths), over every recorded plant step.
-
-    Parameters
-    ----------
-    rec : dict
-        :meth:`RecordingPlant.arrays`.
-    obstacles : ndarray, shape (n, 4)
-    body_radius : float
-        [m].
-
-    Returns
-    -------
-    dict
-        ``min_body_pair_clearance`` [m] and its time and pair,
-        ``min_body_obstacle_clearance`` [m] and its time, robot, obstacle.
-    """
-    r = rec["poses"][..., :2]
-    t = rec["t"]
-    n = r.shape[1]
-    out = {}
-    if n > 1:
-        ii, jj = np.triu_indices(n, 1)
-        gap = np.linalg.norm(r[:, ii] - r[:, jj], axis=-1) - 2 * body_radius
-        k, p = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        out.update(min_body_pair_clearance=float(gap[k, p]), min_body_pair_clearance_t=float(t[k]),
-                   min_body_pair_clearance_pair=[int(ii[p]), int(jj[p])])
-    if len(obstacles):
-        gap = np.stack([rect_distance(r, rect) for rect in obstacles], axis=-1) - body_radius  # (F, N, n_obst)
-        k, i, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        out.update(min_body_obstacle_clearance=float(gap[k, i, o]), min_body_obstacle_clearance_t=float(t[k]),
-                   min_body_obstacle_clearance_robot=int(i), min_body_obstacle_clearance_obstacle=int(o))
-    return out
-
-
-def contact_metrics(rec):
-    """Physical contacts of the MuJoCo run (Section 4, Fig. 5: Eqs. (5)-(6) violated physically).
-
-    Returns
-    -------
-    dict or None
-        Per kind (``robot_robot``, ``robot_obstacle``, ``chassis_floor``):
-        ``steps`` with a contact, ``time`` [s] in contact, ``onsets``
-        (contacts starting), ``max_pairs`` at once, ``first_t`` [s];
-        ``None`` for a plant without contacts.
-    """
-    c = rec["contacts"]
-    if c is None:
-        return None
-    out = {}
-    for col, name in enumerate(("robot_robot", "robot_obstacle", "chassis_floor")):
-        x = c[:, col] if len(c) else np.zeros(0, int)
-        on = x > 0
-        onsets = int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
-        out[name] = {
-            "steps": int(np.count_nonzero(on)),
-            "time": float(rec["dt"][on].sum()) if on.size else 0.0,
-            "onsets": onsets,
-            "max_pairs": int(x.max()) if x.size else 0,
-            "first_t": float(rec["t"][1:][on][0]) if on.any() else None,
-        }
-    return out
-
-
-def run_metrics(res, rec, scenario, params=KheperaParams()):
-    """Every number of one Fig. 5 run: Eqs. (5)-(6) on offset points and bodies, errors, contacts, saturation.
-
-    Parameters
-    ----------
-    res : reference.simulation.SimResult
-    rec : dict
-        :meth:`RecordingPlant.arrays` of the same run.
     scenario : reference.scenario.Scenario
-    params : reference.physics.KheperaParams
 
     Returns
     -------
-    dict
-        JSON-ready (Section 4).
+    float
     """
-    m = res.metrics()
-    err = np.linalg.norm(res.errors, axis=-1)  # (T, N)
-    from .figures import key_metrics
-
-    out = key_metrics(m)
-    out["rms_tracking_error"] = float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
-    out["detections"] = m["detections"]
-    out.update(body_metrics(rec, scenario.obstacles, params.body_radius))
-    out["contacts"] = contact_metrics(rec)
-    out["saturation"] = saturation_metrics(rec)
-    return out
-
-
-def deviation_metrics(res_a, res_b):
-    """Largest distance between the offset points of two runs of the same scenario at the same ticks (Fig. 5).
-
-    Parameters
-    ----------
-    res_a, res_b : reference.simulation.SimResult
-        Same scenario, same tick grid (the MuJoCo and the kinematic run).
-
-    Returns
-    -------
-    dict
-        ``max`` [m] over robots and ticks of ``||q_a - q_b||``, its time
-        ``t`` [s] and ``robot``; ``rms`` [m]; ``final`` [m] (largest over
-        robots at the last common tick); ``ticks`` compared.
-    """
-    T = min(len(res_a.t), len(res_b.t))
-    if T == 0:
-        return {"max": float("nan"), "t": None, "robot": None, "rms": float("nan"), "final": float("nan"), "ticks": 0}
-    dist = np.linalg.norm(res_a.q[:T] - res_b.q[:T], axis=-1)  # (T, N)
-    k, i = np.unravel_index(int(np.argmax(dist)), dist.shape)
-    return {
-        "max": float(dist[k, i]),
-        "t": float(res_a.t[k]),
-        "robot": int(i),
-        "rms": float(np.sqrt(np.mean(dist**2))),
-        "final": float(dist[-1].max()),
-        "max_per_robot": [float(x) for x in dist.max(axis=0)],
-        "ticks": int(T),
-    }
+    return SATURATION_WINDOW + 5.0 / abs(scenario.controller.lam)
 
 
 # ----------------------------------------------------------------------------- the runs
 
 
-def _check_mujoco():
+def check_mujoco():
     """Import ``mujoco`` or raise ImportError with the install hint (Section 4, Fig. 5 needs it)."""
     try:
         import mujoco  # noqa: F401
@@ -509,10 +102,10 @@ def simulate_pair(scenario, duration=None, progress=False, mpc_overrides=MPC_OVE
     """The scenario under the corrected MPC on the MuJoCo plant and on the kinematic plant (Section 4, Fig. 5).
 
     Both runs use the same scenario, controller settings and network seed
-    through :func:`reference.simulation.simulate`; only the plant differs
+    through :func:`reference.assemble.run_scenario`; only the plant differs
     (:class:`reference.physics.MujocoPlant` vs the exact unicycle of Eq. (1),
     :class:`reference.plant.KinematicPlant`, no limits).  Each plant is
-    wrapped in a :class:`RecordingPlant`.
+    wrapped in a :class:`validation.measures.RecordingPlant`.
 
     Parameters
     ----------
@@ -535,60 +128,12 @@ def simulate_pair(scenario, duration=None, progress=False, mpc_overrides=MPC_OVE
         rec = RecordingPlant(plant)
         ctrl = make_controller(CONTROLLER[0], scenario, setting=CONTROLLER[1], **dict(mpc_overrides or {}))
         t0 = time.perf_counter()
-        res = simulate(scenario, ctrl, plant=rec, duration=duration, progress=progress)
+        res = run_scenario(scenario, ctrl, rec, duration=duration, progress=progress)
         return res, rec.arrays(), time.perf_counter() - t0
 
     out = {"mujoco": one(MujocoPlant(scenario.n_robots, scenario.obstacles, max_step=scenario.plant.step))}
     out["kinematic"] = one(KinematicPlant(scenario.n_robots, max_step=scenario.plant.step))
     return out
-
-
-def scaling_info(scenario, space=SPACE_SCALE, time_=TIME_SCALE, params=KheperaParams()):
-    """The scaling of this run, stated for the JSON, the caption and the console (Section 4, Fig. 5)."""
-    paper = paper_dict()
-    radii = [float(r["path"]["radius"]) for r in paper["robots"] if "radius" in r["path"]]
-    durs = [float(r["path"]["duration"]) for r in paper["robots"]]
-    arc_speed = max(math.pi * r / d for r, d in zip(radii, durs)) if radii else float("nan")
-    return {
-        "space": space,
-        "time": time_,
-        "speed_factor": space / time_,
-        "source": "validation/scenarios/paper.toml",
-        "scenario": f"validation/scenarios/{SCENARIO_FILE}",
-        "khepera_max_speed": params.max_linear_speed,
-        "khepera_body_radius": params.body_radius,
-        "paper_outer_arc_speed": arc_speed,
-        "scaled_outer_arc_speed": arc_speed * space / time_,
-        "rc1": scenario.controller.rc1,
-        "rc2": scenario.controller.rc2,
-        "d": scenario.robot.d,
-        "worst_case_body_gap_at_rc1": scenario.controller.rc1 - 2 * scenario.robot.d - 2 * params.body_radius,
-        "kept": "lambda, delays, sampling delta, Tp, the MPC horizon and blocks, the fixed gains (time-based: not stretched)",
-        "scaled": (f"lengths x {space:g} (paths, obstacles, Rc1, Rc2, d, sensing range, clearance, MPC margins; "
-                   f"gain penalty x {space * space:g}); durations x {time_:g} (paths, run, outages)"),
-        "why": (f"the paper's outer robot needs {arc_speed:.2f} m/s on its arc and its detours more, a Khepera III tops out at "
-                f"{params.max_linear_speed:.3f} m/s; lengths shrink by {space:g} so that the Rc1 disc "
-                f"({scenario.controller.rc1 / 2:.4f} m radius) stays larger than the body ({params.body_radius} m), "
-                f"time stretches by {time_:g} so that the commanded speeds stay below the wheels' limit"),
-    }
-
-
-def conflict_windows(res, rc1):
-    """Windows in which two robots' desired points in force are closer than ``Rc1`` (Eq. (26) negative; Section 4)."""
-    from .fig3 import below_windows
-
-    out = []
-    n = res.qd.shape[1]
-    for i in range(n):
-        for j in range(i + 1, n):
-            dd = np.linalg.norm(res.qd[:, i] - res.qd[:, j], axis=-1)
-            d = np.linalg.norm(res.q[:, i] - res.q[:, j], axis=-1)
-            for w in below_windows(res.t, dd, rc1):
-                m = (res.t >= w["start"]) & (res.t <= w["end"] + 1.0)
-                k = int(np.flatnonzero(m)[np.argmin(d[m])])
-                out.append({"pair": [i, j], "start": w["start"], "end": w["end"], "desired_min": w["d_min"],
-                            "t_min": float(res.t[k]), "d_min": float(d[k])})
-    return sorted(out, key=lambda w: w["start"])
 
 
 def snapshot_times(res, rc1, n_panels=5, extra=()):
@@ -640,8 +185,6 @@ def snapshot_times(res, rc1, n_panels=5, extra=()):
 
 def _rc2_zones(ax, obstacles, rc2):
     """Dotted outline of ``{p : dist(p, R) < Rc2}`` around each rectangle (Eq. (6) for the offset point)."""
-    from matplotlib.patches import FancyBboxPatch
-
     for k, (x0, y0, x1, y1) in enumerate(np.asarray(obstacles).reshape(-1, 4)):
         ax.add_patch(FancyBboxPatch((x0, y0), x1 - x0, y1 - y0, boxstyle=f"round,pad={rc2},rounding_size={rc2}",
                                     fill=False, ls=":", lw=0.9, ec="0.35", zorder=2,
@@ -650,8 +193,6 @@ def _rc2_zones(ax, obstacles, rc2):
 
 def _draw_robots(ax, poses, q, rc1, params, labels=False):
     """Khepera bodies (circles at the wheel-axis centre), wheels, headings, and the Rc1/2 discs round the offset points."""
-    from matplotlib.patches import Circle
-
     R, b, r = params.body_radius, params.half_axle, params.wheel_radius
     for i, (x, y, th) in enumerate(poses):
         c, s_ = math.cos(th), math.sin(th)
@@ -668,6 +209,86 @@ def _draw_robots(ax, poses, q, rc1, params, labels=False):
         ax.plot(*q[i], "o", color=colour(i), ms=2.5, mec="k", mew=0.4, zorder=9)
 
 
+def _snapshot_window(res, t):
+    """Tick of a snapshot at ``t`` and its view box ``lo, hi`` (aspect 1.35, at least 0.75 m wide) [m]."""
+    k = int(np.clip(np.searchsorted(res.t, t - 1e-9), 0, len(res.t) - 1))
+    cen = res.poses[k, :, :2]
+    lo, hi = cen.min(axis=0) - 0.22, cen.max(axis=0) + 0.22
+    span = hi - lo
+    want = np.array([max(span[0], 1.35 * span[1], 0.75), 0.0])
+    want[1] = want[0] / 1.35
+    mid = (lo + hi) / 2
+    return k, mid - want / 2, mid + want / 2
+
+
+def _draw_scene(ax, scenario, grey):
+    """Original paths (dotted, grey), Rc2 zones and boxes: the background of every panel."""
+    plotting.draw_original_paths(ax, scenario, lw=0.8, ls=":")
+    for line in ax.lines:
+        line.set_color(grey)
+    _rc2_zones(ax, scenario.obstacles, scenario.controller.rc2)
+    plotting.draw_obstacles(ax, scenario.obstacles)
+
+
+def _draw_overview(ax, scenario, runs, windows, params):
+    """Panel (a): the whole run, the robots at the end, and the snapshot windows as boxes."""
+    res_mj, res_kin = runs["mujoco"][0], runs["kinematic"][0]
+    _draw_scene(ax, scenario, "0.6")
+    for i in range(scenario.n_robots):
+        ax.plot(res_mj.q[:, i, 0], res_mj.q[:, i, 1], "-", color=colour(i), lw=1.3, label="MuJoCo trail" if i == 0 else None)
+        ax.plot(res_kin.q[:, i, 0], res_kin.q[:, i, 1], "--", color="k", lw=0.7, alpha=0.7,
+                label="kinematic trail" if i == 0 else None)
+    _draw_robots(ax, res_mj.poses[-1], res_mj.q[-1], scenario.controller.rc1, params)
+    for p, (_, lo, hi) in enumerate(windows):
+        ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, ec="0.55", lw=0.5, ls="-", zorder=1))
+        ax.text(lo[0], hi[1], f" {chr(98 + p)}", fontsize=7, va="bottom", ha="left", color="0.4")
+    plotting.equal_axes(ax)
+    ax.set_title(f"(a) whole run, {res_mj.t[-1] + scenario.controller.delta:g} s, robots at the end\n"
+                 f"MuJoCo (solid), kinematic (dashed); boxes b-{chr(97 + len(windows))}: the snapshot windows", fontsize=8.5)
+
+
+def _draw_snapshot(ax, scenario, runs, window, panel, time_scale, params):
+    """One snapshot panel: trails up to the tick, MuJoCo bodies, kinematic offset points, desired points."""
+    res_mj, rec_mj, _ = runs["mujoco"]
+    res_kin = runs["kinematic"][0]
+    k, lo, hi = window
+    rc1, n = scenario.controller.rc1, scenario.n_robots
+    _draw_scene(ax, scenario, "0.65")
+    t = res_mj.t[k]
+    kk = min(k, len(res_kin.t) - 1)
+    for i in range(n):
+        ax.plot(res_mj.q[: k + 1, i, 0], res_mj.q[: k + 1, i, 1], "-", color=colour(i), lw=1.4,
+                label="MuJoCo trail" if i == 0 else None)
+        ax.plot(res_kin.q[: kk + 1, i, 0], res_kin.q[: kk + 1, i, 1], "--", color="k", lw=0.8, alpha=0.75,
+                label="kinematic trail" if i == 0 else None)
+        ax.plot(*res_kin.q[kk, i], "o", mfc="none", mec="k", ms=5, mew=0.8, zorder=9,
+                label="kinematic offset point" if i == 0 else None)
+        ax.plot(*res_mj.qd[k, i], "x", color=colour(i), ms=6, mew=1.4, zorder=9,
+                label="desired point" if i == 0 else None)
+    j = int(np.clip(np.searchsorted(rec_mj["t"], t - 1e-9), 0, len(rec_mj["t"]) - 1))
+    _draw_robots(ax, rec_mj["poses"][j], res_mj.q[k], rc1, params, labels=True)
+    d = np.linalg.norm(res_mj.q[k][:, None] - res_mj.q[k][None], axis=-1)
+    iu = np.triu_indices(n, 1)
+    pm = int(np.argmin(d[iu]))
+    dev = float(np.linalg.norm(res_mj.q[k] - res_kin.q[kk], axis=-1).max())
+    ax.set_title(f"({chr(98 + panel)}) t = {t:.2f} s (paper time {t / time_scale:.2f} s)\nclosest pair "
+                 f"{iu[0][pm]}-{iu[1][pm]}: {d[iu][pm]:.3f} m (Rc1 {rc1:g} m); MuJoCo-kinematic {dev:.3f} m", fontsize=8.5)
+    plotting.equal_axes(ax)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+
+
+def _legend(fig, axes):
+    """One legend for the figure: the snapshot panels' entries, then the overview's others."""
+    handles, labels = axes[1].get_legend_handles_labels()
+    h0, l0 = axes[0].get_legend_handles_labels()
+    for h, lab in zip(h0, l0):
+        if lab not in labels:
+            handles.append(h)
+            labels.append(lab)
+    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=5, bbox_to_anchor=(0.5, 0.075))
+
+
 def draw(scenario, runs, times, metrics, path, params=KheperaParams()):
     """Draw ``fig5.png``: an overview and snapshots of the MuJoCo state, the kinematic run dashed (Section 4, Fig. 5).
 
@@ -677,93 +298,21 @@ def draw(scenario, runs, times, metrics, path, params=KheperaParams()):
     runs : dict
         :func:`simulate_pair` output.
     times : list of float
-        Snapshot times [s] (:func:`snapshot_times`).
+        Snapshot times [s] (:func:`snapshot_times`), at most five.
     metrics : dict
         The Fig. 5 metrics (caption numbers).
     path : path-like
     params : reference.physics.KheperaParams
     """
-    import textwrap
-
-    from matplotlib.patches import Rectangle
-
-    res_mj, rec_mj, _ = runs["mujoco"]
-    res_kin = runs["kinematic"][0]
-    rc1, rc2 = scenario.controller.rc1, scenario.controller.rc2
-    n = scenario.n_robots
-    t_mj = rec_mj["t"]
     fig, axes = plt.subplots(2, 3, figsize=(16, 10.6))
     axes = axes.ravel()
-
-    # overview
-    ax = axes[0]
-    plotting.draw_original_paths(ax, scenario, lw=0.8, ls=":")
-    for line in ax.lines:
-        line.set_color("0.6")
-    _rc2_zones(ax, scenario.obstacles, rc2)
-    plotting.draw_obstacles(ax, scenario.obstacles)
-    for i in range(n):
-        ax.plot(res_mj.q[:, i, 0], res_mj.q[:, i, 1], "-", color=colour(i), lw=1.3, label="MuJoCo trail" if i == 0 else None)
-        ax.plot(res_kin.q[:, i, 0], res_kin.q[:, i, 1], "--", color="k", lw=0.7, alpha=0.7,
-                label="kinematic trail" if i == 0 else None)
-    _draw_robots(ax, res_mj.poses[-1], res_mj.q[-1], rc1, params)
-    windows = []
-    for p, tp in enumerate(times):
-        k = int(np.clip(np.searchsorted(res_mj.t, tp - 1e-9), 0, len(res_mj.t) - 1))
-        cen = res_mj.poses[k, :, :2]
-        lo, hi = cen.min(axis=0) - 0.22, cen.max(axis=0) + 0.22
-        span = hi - lo
-        want = np.array([max(span[0], 1.35 * span[1], 0.75), 0.0])
-        want[1] = want[0] / 1.35
-        mid = (lo + hi) / 2
-        lo, hi = mid - want / 2, mid + want / 2
-        windows.append((k, lo, hi))
-        ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, ec="0.55", lw=0.5, ls="-", zorder=1))
-        ax.text(lo[0], hi[1], f" {chr(98 + p)}", fontsize=7, va="bottom", ha="left", color="0.4")
-    plotting.equal_axes(ax)
-    ax.set_title(f"(a) whole run, {res_mj.t[-1] + scenario.controller.sampling:g} s, robots at the end\n"
-                 f"MuJoCo (solid), kinematic (dashed); boxes b-{chr(97 + len(times))}: the snapshot windows", fontsize=8.5)
-
-    # snapshots
-    for p, (k, lo, hi) in enumerate(windows):
-        ax = axes[p + 1]
-        plotting.draw_original_paths(ax, scenario, lw=0.8, ls=":")
-        for line in ax.lines:
-            line.set_color("0.65")
-        _rc2_zones(ax, scenario.obstacles, rc2)
-        plotting.draw_obstacles(ax, scenario.obstacles)
-        t = res_mj.t[k]
-        kk = min(k, len(res_kin.t) - 1)
-        for i in range(n):
-            ax.plot(res_mj.q[: k + 1, i, 0], res_mj.q[: k + 1, i, 1], "-", color=colour(i), lw=1.4,
-                    label="MuJoCo trail" if i == 0 else None)
-            ax.plot(res_kin.q[: kk + 1, i, 0], res_kin.q[: kk + 1, i, 1], "--", color="k", lw=0.8, alpha=0.75,
-                    label="kinematic trail" if i == 0 else None)
-            ax.plot(*res_kin.q[kk, i], "o", mfc="none", mec="k", ms=5, mew=0.8, zorder=9,
-                    label="kinematic offset point" if i == 0 else None)
-            ax.plot(*res_mj.qd[k, i], "x", color=colour(i), ms=6, mew=1.4, zorder=9,
-                    label="desired point" if i == 0 else None)
-        j = int(np.clip(np.searchsorted(t_mj, t - 1e-9), 0, len(t_mj) - 1))
-        _draw_robots(ax, rec_mj["poses"][j], res_mj.q[k], rc1, params, labels=True)
-        d = np.linalg.norm(res_mj.q[k][:, None] - res_mj.q[k][None], axis=-1)
-        iu = np.triu_indices(n, 1)
-        pm = int(np.argmin(d[iu]))
-        dev = float(np.linalg.norm(res_mj.q[k] - res_kin.q[kk], axis=-1).max())
-        ax.set_title(f"({chr(98 + p)}) t = {t:.2f} s (paper time {t / metrics['scaling']['time']:.2f} s)\nclosest pair "
-                     f"{iu[0][pm]}-{iu[1][pm]}: {d[iu][pm]:.3f} m (Rc1 {rc1:g} m); MuJoCo-kinematic {dev:.3f} m", fontsize=8.5)
-        plotting.equal_axes(ax)
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-    handles, labels = axes[1].get_legend_handles_labels()
-    h0, l0 = axes[0].get_legend_handles_labels()
-    for h, lab in zip(h0, l0):
-        if lab not in labels:
-            handles.append(h)
-            labels.append(lab)
-    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=5, bbox_to_anchor=(0.5, 0.075))
+    windows = [_snapshot_window(runs["mujoco"][0], t) for t in times]
+    _draw_overview(axes[0], scenario, runs, windows, params)
+    for p, window in enumerate(windows):
+        _draw_snapshot(axes[p + 1], scenario, runs, window, p, metrics["scaling"]["time"], params)
+    _legend(fig, axes)
     fig.suptitle("Fig. 5 with physics: corrected MPC driving three Khepera III robots in MuJoCo (paper scenario, scaled)", fontsize=11)
-    cap = caption(metrics)
-    fig.text(0.5, 0.005, "\n".join(textwrap.wrap(cap, 230)), ha="center", va="bottom", fontsize=8)
+    fig.text(0.5, 0.005, "\n".join(textwrap.wrap(caption(metrics), 230)), ha="center", va="bottom", fontsize=8)
     fig.tight_layout(rect=(0, 0.12, 1, 0.97))
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -797,7 +346,18 @@ def caption(m):
 
 
 def quick_duration(quick, time_=TIME_SCALE):
-    """Duration of ``--quick`` [s]: the paper figures' quick window (first conflict) stretched by ``c``; else ``None``."""
+    """Duration of ``--quick`` [s]: the paper figures' quick window (first conflict) stretched by ``c``; else ``None``.
+
+    Parameters
+    ----------
+    quick : bool
+    time_ : float
+        ``c``, the time factor of :mod:`validation.scaling`.
+
+    Returns
+    -------
+    float or None
+    """
     return QUICK_DURATION * time_ if quick else None
 
 
@@ -825,7 +385,7 @@ def main(out_dir="figures", quick=False, scenario=None):
     ImportError
         Without ``mujoco`` (the message says how to install it).
     """
-    _check_mujoco()
+    check_mujoco()
     sc = fig5_scenario() if scenario is None else load_scenario(scenario)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -841,6 +401,7 @@ def main(out_dir="figures", quick=False, scenario=None):
         "mujoco": run_metrics(runs["mujoco"][0], runs["mujoco"][1], sc),
         "kinematic": run_metrics(runs["kinematic"][0], runs["kinematic"][1], sc),
         "deviation": deviation_metrics(runs["mujoco"][0], runs["kinematic"][0]),
+        "deviation_settled": settled_deviation(runs["mujoco"][0], runs["kinematic"][0], settle_after_jump(sc)),
         "wall_time_s": {k: v[2] for k, v in runs.items()},
         "conflicts_mujoco": conflict_windows(runs["mujoco"][0], sc.controller.rc1),
         "conflicts_kinematic": conflict_windows(runs["kinematic"][0], sc.controller.rc1),
@@ -848,6 +409,9 @@ def main(out_dir="figures", quick=False, scenario=None):
     metrics["kinematic"].pop("contacts")  # the kinematic plant has no bodies
     metrics["kinematic"]["saturation_note"] = "wheel speeds a Khepera III would need for the kinematic run's commands"
     metrics["deviation_paper_units"] = {k: metrics["deviation"][k] / metrics["scaling"]["space"] for k in ("max", "rms", "final")}
+    rc1 = sc.controller.rc1
+    metrics["deviation_over_rc1"] = {"max": metrics["deviation"]["max"] / rc1, "rms": metrics["deviation"]["rms"] / rc1,
+                                     "settled_max": metrics["deviation_settled"]["max"] / rc1}
     times = snapshot_times(runs["mujoco"][0], sc.controller.rc1, extra=[metrics["deviation"]["t"]])
     metrics["snapshot_times"] = times
     metrics["caption"] = caption(metrics)
@@ -885,6 +449,9 @@ def report(m):
     d = m["deviation"]
     lines.append(f"  MuJoCo vs kinematic: max offset-point distance {d['max']:.4f} m (robot {d['robot']}, t = {d['t']:.2f} s), "
                  f"RMS {d['rms']:.4f} m, final {d['final']:.4f} m  [paper units: max {m['deviation_paper_units']['max']:.3f} m]")
+    f = m["deviation_over_rc1"]
+    lines.append(f"  as fractions of Rc1: max {f['max']:.3f}, RMS {f['rms']:.4f}, "
+                 f"max {m['deviation_settled']['settle']:g} s or more after every detection {f['settled_max']:.4f}")
     return "\n".join(lines)
 
 
@@ -901,7 +468,7 @@ def cli(argv=None):
         print(json.dumps(scale_scenario_dict(paper_dict()), indent=1))
         return 0
     try:
-        _check_mujoco()
+        check_mujoco()
     except ImportError:
         print(f"error: validation.fig5 runs the robots in MuJoCo, which is not installed. {INSTALL_HINT}", file=sys.stderr)
         return 2

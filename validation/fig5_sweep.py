@@ -28,7 +28,11 @@ from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from reference.assemble import run_scenario
+
+from .fig5 import MPC_OVERRIDES, check_mujoco
 from .io import write_json
+from .scaling import fig5_scenario
 
 #: Scaled margins [m] (the fig5.toml default is 0.0025 = 0.01 m x 0.25) and thinning strides swept.
 MARGINS = (0.0025, 0.003, 0.004, 0.005, 0.006, 0.0075)
@@ -39,16 +43,26 @@ QUICK_DURATION = 8.0
 
 
 def run_one(thin, margin, duration=DURATION):
-    """One MuJoCo run of the scaled scenario with ``[mpc] thin``, ``margin`` (Section 4, Fig. 5); returns a row."""
-    from reference.physics import MujocoPlant
-    from reference.simulation import make_controller, simulate
+    """One MuJoCo run of the scaled scenario with ``[mpc] thin``, ``margin`` (Section 4, Fig. 5); returns a row.
 
-    from .fig5 import MPC_OVERRIDES, fig5_scenario
+    Parameters
+    ----------
+    thin : int
+        ``[mpc] thin``: stride of the constraint thinning.
+    margin : float
+        ``[mpc] margin`` [m] (scaled units).
+    duration : float
+        [s] (scaled time).
 
-    sc = fig5_scenario()
-    ctrl = make_controller("mpc", sc, setting="corrected", **{**MPC_OVERRIDES, "thin": thin, "margin": margin})
+    Returns
+    -------
+    dict
+        The row of the sweep table.
+    """
+    sc = fig5_scenario()  # [plant] kind = "mujoco": run_scenario builds the MuJoCo robots
     t0 = time.perf_counter()
-    res = simulate(sc, ctrl, plant=MujocoPlant(sc.n_robots, sc.obstacles, max_step=sc.plant.step), duration=duration)
+    res = run_scenario(sc, "mpc", duration=duration, setting="corrected",
+                       **{**MPC_OVERRIDES, "thin": thin, "margin": margin})
     m = res.metrics()
     counts = Counter(res.status)
     rc1 = sc.controller.rc1
@@ -68,11 +82,12 @@ def run_one(thin, margin, duration=DURATION):
 
 
 def _run(args):
+    """:func:`run_one` on a tuple (for ``ProcessPoolExecutor.map``)."""
     return run_one(*args)
 
 
 def table(rows):
-    """Markdown table of the sweep."""
+    """Markdown table of the sweep (Eq. (5) per run)."""
     lines = [
         "| thin | margin [m] | min pair [m] | below Rc1 [s] | margin used [m] | infeasible / cap ticks |",
         "|---|---|---|---|---|---|",
@@ -85,10 +100,21 @@ def table(rows):
 
 
 def main(out_dir="figures", quick=False, jobs=2):
-    """Run the sweep (two short runs with ``quick``); write and return the rows."""
-    from .fig5 import _check_mujoco
+    """Run the sweep (two short runs with ``quick``); write ``fig5_sweep.json``, ``fig5_sweep.md``; return the rows.
 
-    _check_mujoco()
+    Parameters
+    ----------
+    out_dir : path-like
+    quick : bool
+        Only :data:`QUICK` for :data:`QUICK_DURATION` seconds.
+    jobs : int
+        Parallel processes.
+
+    Returns
+    -------
+    list of dict
+    """
+    check_mujoco()
     grid = list(QUICK) if quick else list(itertools.product(THINS, MARGINS))
     duration = QUICK_DURATION if quick else DURATION
     with ProcessPoolExecutor(max(1, jobs)) as ex:
@@ -106,6 +132,7 @@ def main(out_dir="figures", quick=False, jobs=2):
 
 
 def cli(argv=None):
+    """The command line; returns the exit status (2 without MuJoCo or with a bad ``--jobs``)."""
     p = argparse.ArgumentParser(prog="python -m validation.fig5_sweep", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="figures")
     p.add_argument("--quick", action="store_true")

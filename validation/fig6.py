@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import cli_parser, label, metrics_line, paper_scenario, quick_duration, run
+from .common import cli_parser, label, metrics_line, paper_scenario, quick_duration, run
 from .io import write_json
 from .plotting import plt
 

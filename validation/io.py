@@ -31,12 +31,26 @@ def write_json(path, data):
     Path(path).write_text(json.dumps(_jsonable(data), indent=2, sort_keys=True) + "\n")
 
 
+#: Columns of ``trajectory.csv``: tick time [s], robot index, offset point (Eq. (2)) [m], heading [rad],
+#: desired point [m], central input sent (Eq. (14)) [m/s], total input (Eq. (7)) [m/s], commands of Eq. (3)
+#: [m/s], [rad/s], controller status.
+TRAJECTORY_COLUMNS = ("t", "robot", "x", "y", "theta", "xd", "yd", "ucx", "ucy", "ux", "uy", "v", "omega", "status")
+
+
 def write_trajectory(path, res):
-    """One row per robot per controller tick: ``t,robot,x,y,theta,xd,yd,...`` (x, y = offset point)."""
+    """Write one row per robot per controller tick (:data:`TRAJECTORY_COLUMNS`; ``x, y`` = offset point).
+
+    Every number is written with ``repr`` (the shortest text that reads back as the same float), so
+    distances recomputed from the file are the run's to the last bit.
+
+    Parameters
+    ----------
+    path : path-like
+    res : reference.simulation.SimResult
+    """
     T, n = res.q.shape[:2]
     cols = [
         np.repeat(res.t, n),
-        np.tile(np.arange(n), T),
         res.q[..., 0].ravel(),
         res.q[..., 1].ravel(),
         res.poses[..., 2].ravel(),
@@ -49,14 +63,10 @@ def write_trajectory(path, res):
         res.v.ravel(),
         res.omega.ravel(),
     ]
-    data = np.column_stack(cols)
-    header = "t,robot,x,y,theta,xd,yd,ucx,ucy,ux,uy,v,omega,status"
-    status = np.repeat(np.asarray(res.status, dtype=object), n)
+    data = np.column_stack(cols).tolist() if T * n else []  # Python floats: repr round-trips
+    robot = np.tile(np.arange(n), T).tolist()
+    status = [st for st in res.status for _ in range(n)]
     with open(path, "w") as fh:
-        fh.write(header + "\n")
-        for row, st in zip(data, status):
-            fh.write(
-                f"{row[0]:.4f},{int(row[1])},"
-                + ",".join(f"{v:.6g}" for v in row[2:])
-                + f",{st}\n"
-            )
+        fh.write(",".join(TRAJECTORY_COLUMNS) + "\n")
+        for row, r, st in zip(data, robot, status):
+            fh.write(f"{row[0]!r},{r}," + ",".join(map(repr, row[1:])) + f",{st}\n")

@@ -16,13 +16,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from reference.mpc import MPCController
-from reference.scenario import load_scenario
-from reference.simulation import simulate
+from reference.assemble import run_scenario
 
+from .common import paper_scenario, quick_duration, run
 from .io import write_json
-
-SCENARIO = Path(__file__).with_name("scenarios") / "paper.toml"
 
 #: (name, setting, overrides): each row undoes one change of `corrected`.
 VARIANTS = [
@@ -42,20 +39,55 @@ QUICK = ["paper (as published)", "corrected", "corrected, Tp = 0.4 s"]
 
 
 def run_variant(sc, setting, overrides, seed=None, duration=None):
-    """One closed-loop run; returns its metrics dict (the unmodified settings come from the figures' run cache)."""
-    if not overrides:
-        from .figures import run
+    """One closed-loop run of the MPC (Eqs. (21)-(25)) with ``setting`` and ``overrides``; returns its metrics.
 
+    The unmodified settings come from the shared run cache (:func:`validation.common.run`).
+
+    Parameters
+    ----------
+    sc : reference.scenario.Scenario
+    setting : str
+        ``"paper"`` or ``"corrected"``.
+    overrides : dict
+        :class:`reference.mpc.MPCSettings` fields.
+    seed : int, optional
+        Network seed.
+    duration : float, optional
+        [s].
+
+    Returns
+    -------
+    dict
+        :meth:`reference.simulation.SimResult.metrics`.
+    """
+    if not overrides:
         res = run("mpc", setting, duration, seed)
     else:
-        res = simulate(sc, MPCController.from_scenario(sc, setting=setting, **overrides), seed=seed, duration=duration)
+        res = run_scenario(sc, "mpc", seed=seed, duration=duration, setting=setting, **overrides)
     m = res.metrics()
     m["aborted"] = res.aborted
     return m
 
 
+def breaks_a_radius(m, rc1, rc2):
+    """Whether a run breaks Eq. (5) or Eq. (6) at any plant step (no tolerance: a run without margin is caught).
+
+    Parameters
+    ----------
+    m : dict
+        :meth:`reference.simulation.SimResult.metrics`.
+    rc1, rc2 : float
+        [m].
+
+    Returns
+    -------
+    bool
+    """
+    return m["time_below_rc1"] > 0 or m["min_pair_distance"] < rc1 or m["min_obstacle_distance"] < rc2
+
+
 def table(rows, rc1, rc2):
-    """Markdown table of the variants."""
+    """Markdown table of the variants (Eqs. (5)-(6) per run)."""
     head = (
         "| variant | min pair [m] | min obstacle [m] | time < Rc1 [s] | final error [m] | infeasible / cap ticks | "
         "solve median / p95 / max [ms] |\n|---|---|---|---|---|---|---|\n"
@@ -66,7 +98,7 @@ def table(rows, rc1, rc2):
         bad = sum(v for k, v in sc.items() if k.startswith("infeasible") or k.startswith("solver"))
         cap = sum(v for k, v in sc.items() if k.startswith("cap"))
         s = m.get("solve_time_ms", {"median": 0, "p95": 0, "max": 0})
-        ok = "" if (m["min_pair_distance"] >= rc1 - 1e-3 and m["min_obstacle_distance"] >= rc2 - 1e-3) else " **(breaks a radius)**"
+        ok = " **(breaks a radius)**" if breaks_a_radius(m, rc1, rc2) else ""
         lines.append(
             f"| {name}{ok} | {m['min_pair_distance']:.4f} | {m['min_obstacle_distance']:.4f} | {m['time_below_rc1']:.2f} | "
             f"{m['final_tracking_error']:.2e} | {bad} / {cap} | {s['median']:.1f} / {s['p95']:.1f} / {s['max']:.1f} |"
@@ -76,8 +108,8 @@ def table(rows, rc1, rc2):
 
 def main(out_dir="figures", quick=False, seed=None):
     """Run every variant (three, shortened, with ``quick``); write and return the metrics."""
-    sc = load_scenario(SCENARIO)
-    duration = 5.0 if quick else None
+    sc = paper_scenario()
+    duration = quick_duration(quick)
     rows = []
     for name, setting, over in VARIANTS:
         if quick and name not in QUICK:
@@ -100,6 +132,7 @@ def main(out_dir="figures", quick=False, seed=None):
 
 
 def cli(argv=None):
+    """The command line; returns the exit status."""
     p = argparse.ArgumentParser(prog="python -m validation.mpc_ablation", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="figures")
     p.add_argument("--quick", action="store_true")

@@ -9,32 +9,26 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
+from reference.assemble import build_paths  # noqa: E402
+
 ROBOT_COLOURS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan"]
 
 
 def colour(i):
+    """The drawing colour of robot ``i``."""
     return ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
 
 
-def draw_obstacles(ax, obstacles, clearance=None):
+def draw_obstacles(ax, obstacles):
+    """The rectangles ``xmin, ymin, xmax, ymax`` of Eq. (6), filled."""
     for k, (x0, y0, x1, y1) in enumerate(np.asarray(obstacles).reshape(-1, 4)):
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.25", zorder=3, label="obstacle" if k == 0 else None))
-
-
-def draw_robots(ax, q, rc1=None, alpha=1.0, labels=True):
-    for i, p in enumerate(q):
-        ax.plot(*p, "o", color=colour(i), ms=5, alpha=alpha, zorder=5)
-        if rc1:
-            # a disc of radius Rc1/2 around each robot: two discs overlap exactly when ||q_i - q_j|| < Rc1
-            ax.add_patch(Circle(p, rc1 / 2, fill=False, color=colour(i), alpha=0.6 * alpha, lw=1.0, zorder=4))
 
 
 def paths_figure(res, path, title=None):
     """Desired (original and corrected) paths, actual paths and obstacles of one run."""
     fig, ax = plt.subplots(figsize=(7, 5))
     n = res.q.shape[1]
-    from reference.simulation import build_paths
-
     tt = np.linspace(0.0, res.scenario.duration, 800)
     for i, p in enumerate(build_paths(res.scenario)):
         pos = p.position(tt)
@@ -70,8 +64,6 @@ def draw_clearance(ax, obstacles, clearance, **kw):
 
 def draw_original_paths(ax, scenario, t_end=None, **kw):
     """The original desired paths of Fig. 3, dashed, one colour per robot."""
-    from reference.simulation import build_paths
-
     t_end = scenario.duration if t_end is None else t_end
     tt = np.linspace(0.0, t_end, 800)
     style = dict(ls="--", lw=0.9, alpha=0.7)

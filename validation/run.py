@@ -14,16 +14,16 @@ import argparse
 import sys
 from pathlib import Path
 
+from reference.assemble import CONTROLLERS, run_scenario
 from reference.exceptions import ReferenceError_
 from reference.scenario import load_scenario
-from reference.simulation import CONTROLLERS, make_controller, simulate
 
 from .io import write_json, write_trajectory
 from .plotting import paths_figure
 
 
 def summary_line(m):
-    """The one-line summary every run prints."""
+    """The one-line summary every run prints (Eqs. (5)-(6), statuses, solve times)."""
     parts = [
         f"{m['controller']}: min pair {m['min_pair_distance']:.3f} m (Rc1 {m['rc1']})",
         f"min obstacle {m['min_obstacle_distance']:.3f} m (Rc2 {m['rc2']})",
@@ -39,13 +39,35 @@ def summary_line(m):
 
 
 def run(scenario_path, controller, out, seed=None, quiet=False, mpc_setting=None, duration=None):
-    """Load, simulate, write; returns (metrics, result)."""
+    """Load a scenario file, run it (Fig. 2's closed loop), write the results into ``out``.
+
+    Parameters
+    ----------
+    scenario_path : path-like
+        The TOML file (:mod:`reference.scenario`).
+    controller : str
+        A name of :data:`reference.assemble.CONTROLLERS`.
+    out : path-like
+        Output directory (created).
+    seed : int, optional
+        Network seed (overrides the file).
+    quiet : bool
+        No progress bar.
+    mpc_setting : str, optional
+        ``"paper"`` or ``"corrected"`` (only for ``mpc``).
+    duration : float, optional
+        Overrides the scenario duration [s].
+
+    Returns
+    -------
+    (dict, reference.simulation.SimResult)
+        The metrics written to ``metrics.json``, and the run.
+    """
     sc = load_scenario(scenario_path)
     opts = {}
     if controller == "mpc" and mpc_setting is not None:
         opts["setting"] = mpc_setting
-    ctrl = make_controller(controller, sc, **opts)
-    res = simulate(sc, ctrl, seed=seed, duration=duration, progress=not quiet)
+    res = run_scenario(sc, controller, seed=seed, duration=duration, progress=not quiet, **opts)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     m = res.metrics()
@@ -58,6 +80,7 @@ def run(scenario_path, controller, out, seed=None, quiet=False, mpc_setting=None
 
 
 def main(argv=None):
+    """The command line; returns the exit status (0 done, 1 stopped early, 2 bad input)."""
     p = argparse.ArgumentParser(prog="python -m validation.run", description=__doc__.splitlines()[0])
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--controller", default="mpc", choices=CONTROLLERS)

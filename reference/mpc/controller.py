@@ -1,0 +1,486 @@
+"""The receding-horizon loop of Theorem 1: the MPC of Eqs. (21)-(25) choosing the gains of Eq. (8) every tick.
+
+Section 3 of the paper.  At every sampling instant ``t_i`` the central
+controller solves Eqs. (21)-(25) (:class:`reference.mpc.problem.MPCProblem`)
+for the gains ``K`` of Eq. (14), applies ``u_c = K_0 e(t - tau)`` (Eq. (8))
+and repeats at ``t_i + delta``.  Theorem 1: if the problem is feasible at
+``t_0``, with ``gamma`` of Eq. (28) and ``mu`` of Eq. (29), the optimal cost
+is non-increasing; the proof's candidate at ``t_i + sigma`` is the previous
+plan shifted, then ``K = 0`` (Eq. (A.5)), whose cost is at most ``J*(t_i)``
+(Eqs. (A.6)-(A.9)), so ``J*(t_i + sigma) <= J(candidate) <= J*(t_i)``
+(Eq. (A.10)).
+
+What the predictor starts from (Fig. 2)
+---------------------------------------
+The controller does not know ``E(t)``: it holds, per robot, a sample that is
+``tau_ac`` old, and it knows the inputs it already sent that are still in the
+buffers or acting.  :meth:`MPCController._reconstruct` carries ``E`` from the
+newest samples forward to the current tick with those in-flight inputs (per
+robot, ``e' = lambda e + u_c``), and the new gains act only from
+``t + tau_ca_bar`` on.  Future inputs are ``u[n] = K_n E[n - m]`` with ``m``
+the measurement age in ticks.  ``mu`` meets Eq. (29) at the largest total
+delay of this loop, ``ceil(tau_ac_bar / delta) delta + tau_ca_bar``
+(:func:`reference.mpc.predictor.loop_delay_bound`).
+
+Decision variables (discrete form)
+----------------------------------
+The gains are piecewise constant over *blocks* of ticks aligned to absolute
+time, so the plan of the previous tick shifted by one tick is again a point of
+the next problem (the candidate of Eq. (A.5); the inputs of the last ``m``
+ticks act after the horizon, so ending the shifted plan with ``K = 0`` does
+not change the predicted errors).  The variables are the entries of the block
+matrices ``K_b`` (Eq. (14) is a bijection, so optimizing ``K`` is optimizing
+``alpha_i, k_ij``); couplings are kept only for pairs that can interact
+within the horizon.  The solver is SLSQP with a deterministic per-tick budget;
+the best feasible point seen is kept, and a documented fallback answers a
+tick with none (:data:`STATUSES`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ..conditions import max_delay, max_sampling_interval, mu_lower_bound
+from ..constraints import gamma_bound
+from ..error_dynamics import zoh_discretize
+from ..exceptions import ConditionError, ParameterError, SolverError
+from ..interfaces import ControlOutput
+from .predictor import Predictor, loop_delay_bound
+from .problem import MPCProblem, cost_weights
+from .settings import resolve_settings
+
+__all__ = ["STATUSES", "MPCController"]
+
+#: Per-tick statuses (counted in ``metrics.json``).
+STATUSES = (
+    "solved",  # SLSQP converged to a feasible point; gamma > 0: Lemma 1 / Theorem 1 apply
+    "solved:gamma<=0",  # feasible answer, but gamma <= 0: no terminal set, no guarantee
+    "infeasible:fallback=zero",  # no feasible point found; K = 0 applied (paper)
+    "infeasible:fallback=shifted",  # no feasible point found; previous plan shifted by a tick
+    "infeasible:fallback=least-violation",  # nothing feasible; the least-violating candidate
+    "cap:best-feasible",  # iteration/time cap reached; best feasible point seen so far
+    "solver-error:fallback",  # the solver raised; documented fallback applied
+    "no-measurement",  # some robot has not reported yet; K = 0
+)
+
+# mu = 1.01 x the bound of Eq. (29) when the settings leave it out (Eq. (29) is strict).
+_MU_OVER_BOUND = 1.01
+
+# Scaling of the decision variables, theta = _SCALE * x [1/s] (gains of order 10 1/s become O(1) for SLSQP).
+_SCALE = 10.0
+
+# Horizon-floor of the cost scaling: the cost of a 1-mm error on every robot over the horizon [m^2].
+_COST_FLOOR = 1e-6
+
+# Ticks of samples and sent inputs kept (more than any measurement age plus the actuation delay).
+_KEEP_TICKS = 50
+
+
+class _Budget(Exception):
+    """Raised inside the objective when the per-tick evaluation or wall-time budget is spent."""
+
+
+class _BestFeasible:
+    """The best feasible point seen during a tick's solves, re-checked on the full set (Eqs. (23)-(25))."""
+
+    def __init__(self, prob, tol):
+        self.prob, self.tol = prob, tol
+        self.x, self.J = None, np.inf
+
+    def note(self, x, always=False):
+        """Full violation at ``x`` if it would be the best point (always with ``always``); keep it if feasible."""
+        prob = self.prob
+        J = prob.objective_value(x)
+        if not always:
+            if J >= self.J:
+                return None
+            sel = prob.constraints(x)  # the selected rows (cached for SLSQP's own call at x)
+            if sel.size and sel.min() < -self.tol:
+                return None  # infeasible on a selected row: no need for the full re-check
+        v = prob.violation(x)
+        if v <= self.tol and J < self.J:
+            self.x, self.J = x.copy(), J
+        return v
+
+
+class MPCController:
+    """Central controller choosing ``alpha_i, k_ij`` by the MPC of Eqs. (21)-(25) every tick (Theorem 1).
+
+    Parameters
+    ----------
+    settings : reference.mpc.settings.MPCSettings
+    q_weight : float
+        ``Q = q_weight I`` (Eq. (21)).
+    rc1, rc2 : float
+        Radii of Eqs. (5), (6) [m].
+
+    Attributes
+    ----------
+    observer : callable or None
+        Called after every solved tick as ``observer(tick, problem, shifted, x, status)`` with the
+        :class:`~reference.mpc.problem.MPCProblem`, the shifted previous plan and the answer (both scaled
+        variables): what a test needs to evaluate the proof's candidate of Theorem 1 (Eq. (A.5)).
+    """
+
+    name = "mpc"
+
+    def __init__(self, settings, q_weight=1.0, rc1=0.9, rc2=0.75):
+        self.settings = settings
+        self.q_weight = float(q_weight)
+        self.rc1 = float(rc1)
+        self.rc2 = float(rc2)
+        self.observer = None
+
+    @classmethod
+    def from_scenario(cls, scenario, setting=None, **overrides):
+        """Build from a scenario's ``[controller]``, ``[network]`` and ``[mpc]`` (Eqs. (15), (21)-(25), (29)).
+
+        Parameters
+        ----------
+        scenario : reference.scenario.Scenario
+        setting : str, optional
+            ``"paper"`` or ``"corrected"`` (wins over the file's).
+        **overrides
+            Further :class:`~reference.mpc.settings.MPCSettings` fields (win over the file's).
+
+        Returns
+        -------
+        MPCController
+
+        Raises
+        ------
+        ConditionError
+            If ``delta`` breaks Eq. (15) or the loop's largest delay makes Eq. (29) unsatisfiable.
+        """
+        ctrl = scenario.controller
+        st = resolve_settings(scenario.mpc, setting, ctrl.horizon, **overrides)
+        _check_conditions(scenario, st)
+        return cls(st, ctrl.q_weight, ctrl.rc1, ctrl.rc2)
+
+    # -- set-up ----------------------------------------------------------------------
+    def reset(self, context):
+        """Discretize Eq. (13), fix ``mu`` of Eq. (29) at the loop's largest delay, and clear the history (Remark 1).
+
+        Parameters
+        ----------
+        context : reference.interfaces.ControlContext
+        """
+        self.ctx = context
+        self.n = context.n_robots
+        self.delta = context.delta
+        self.model = zoh_discretize(context.lam, context.delta, context.tau_ca_bar)
+        st = self.settings
+        self.H = max(1, int(round(st.horizon / self.delta)))
+        self.block_ticks = max(1, int(round(min(st.block, 1e6) / self.delta))) if st.block < 1e8 else None
+        self.sent = {}  # tick -> (N, 2) input sent (zero where the link was down)
+        self.samples = [dict() for _ in range(self.n)]  # per robot: sample tick -> q (2,)
+        self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
+        self._qd = {}  # tick -> desired positions (N, 2), valid while the planner's detections are unchanged
+        self._qd_version = None
+        self._predictors = {}  # (m_meas, block pattern, parameters) -> Predictor (its band structure is reused)
+        self.tau_max = loop_delay_bound(self.delta, context.tau_ac_bar, context.tau_ca_bar)
+        self.mu_used = None
+        if st.terminal_cost == "eq29":
+            mu_min = mu_lower_bound(context.lam, np.eye(self.n) * self.q_weight, self.delta, self.tau_max)
+            self.mu_used = st.mu if st.mu is not None else _MU_OVER_BOUND * mu_min
+
+    def summary(self):
+        """Settings actually used, for ``metrics.json`` (Eqs. (21)-(29))."""
+        out = asdict(self.settings)
+        out["horizon_ticks"] = getattr(self, "H", None)
+        out["mu_used"] = self.mu_used
+        out["tau_max"] = getattr(self, "tau_max", None)
+        out["q_weight"] = self.q_weight
+        out["rc1"] = self.rc1
+        out["rc2"] = self.rc2
+        return out
+
+    # -- the tick ----------------------------------------------------------------------
+    def step(self, obs):
+        """Solve Eqs. (21)-(25) for this tick and return ``u_c = K_0 e(t - tau)`` (Eq. (8)).
+
+        Parameters
+        ----------
+        obs : reference.interfaces.Observation
+
+        Returns
+        -------
+        reference.interfaces.ControlOutput
+            ``info`` holds ``gamma`` (Eq. (28)), ``cost`` (``J*``), ``m_meas``, solver counts.
+        """
+        t0 = time.perf_counter()
+        n, k = self.n, obs.tick
+        if not np.all(np.isfinite(obs.t_sample)):
+            self._record_sent(k, np.zeros((n, 2)), obs)
+            return ControlOutput(np.zeros((n, 2)), np.zeros((n, n)), "no-measurement", time.perf_counter() - t0, {})
+        ages = np.round((obs.t - obs.t_sample) / self.delta).astype(int)
+        mm = int(ages.max())
+        E_hist = self._reconstruct(obs, mm)
+        prob, keys, gamma = self._problem(k, mm, E_hist)
+        shifted, x0 = self._warm_start(prob, keys)
+        x, status, info = self._solve(prob, x0, np.zeros_like(x0), t0, gamma)
+        theta = prob.scale * x
+        K0 = prob.pred.gains(theta)[prob.pred.bt[0]]
+        u = K0 @ E_hist[mm - ages, np.arange(n)]  # u_c = K e(t - tau) from the measured (delayed) errors, Eq. (8)
+        self._record_sent(k, u, obs)
+        self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
+        info.update(gamma=float(gamma), n_params=int(len(keys)), m_meas=mm, cost=float(prob.objective_value(x)),
+                    n_constraints=int(prob.n_selected))
+        if self.observer is not None:
+            self.observer(k, prob, shifted, x, status)
+        return ControlOutput(u, K0, status, time.perf_counter() - t0, info)
+
+    def _problem(self, k, mm, E_hist):
+        """The :class:`MPCProblem` of tick ``k`` (Eqs. (21)-(25), (28)), its parameter keys and ``gamma``."""
+        st, model, H, n = self.settings, self.model, self.H, self.n
+        u_hist = np.stack([self.sent.get(k - model.m - 1 + r, np.zeros((n, 2))) for r in range(model.m + 1)])
+        qd = self._desired(k + np.arange(H + 1))
+        known, obs_mask = self._held_obstacles()
+        gamma = gamma_bound(qd, known, self.rc1, self.rc2, mask=obs_mask)  # Eq. (28) over [t, t + Tp]
+        use_terminal = st.terminal == "hard" or gamma > 0
+        tau_ticks = max(1, int(round((self.ctx.tau_ca_bar + mm * self.delta) / self.delta)))
+        term_ticks = np.arange(max(0, H - tau_ticks), H + 1)  # the window [t + Tp - tau, t + Tp] of Eq. (25)
+        bt, blocks = self._blocks(k)
+        params, keys = self._decision_variables(blocks, self._pairs_to_couple(qd))
+        pred = self._predictor(mm, bt, params)
+        w_stage, w_term, w_gain = cost_weights(H, self.delta, self.q_weight, st.terminal_cost, term_ticks,
+                                               self.mu_used, model.Ad, st.gain_penalty, bt, params[:, 0], len(blocks))
+        prob = MPCProblem(pred, E_hist, u_hist, qd, known, obs_mask, self.rc1 + st.margin, self.rc2 + st.margin,
+                          (max(gamma, 0.0) if use_terminal else None), term_ticks, w_stage, w_term, w_gain,
+                          scale=_SCALE, thin=st.thin)
+        return prob, keys, gamma
+
+    def _held_obstacles(self):
+        """The obstacles sensed so far and which robot is held to which (Eq. (23); Section 2: no prior map).
+
+        A robot is held to an obstacle's constraint once IT has sensed it: its desired path is then bent around
+        it.  Before that, the robot is farther than ``sensing_range`` (> ``Rc2``) from it, and its uncorrected
+        path may cut through the obstacle, which would make the problem infeasible for nothing.
+        """
+        planner = self.ctx.planner
+        det = planner.detected
+        cols = det.any(axis=0)
+        return planner.obstacles[cols], det[:, cols]
+
+    def _blocks(self, k):
+        """Absolute block of each future tick and the list of blocks (Remark 1; Eq. (A.5) shifting)."""
+        H = self.H
+        if self.block_ticks is None:
+            return np.zeros(H, int), [("all", 0)]
+        absb = (k + np.arange(H)) // self.block_ticks
+        uniq = np.unique(absb)
+        return absb - uniq[0], [("abs", int(b)) for b in uniq]
+
+    def _pairs_to_couple(self, qd):
+        """Pairs whose desired distance comes below ``Rc1 + couple`` within the horizon (Eq. (24))."""
+        lim = self.rc1 + self.settings.couple
+        return [(i, j) for i in range(self.n) for j in range(i + 1, self.n)
+                if np.linalg.norm(qd[:, i] - qd[:, j], axis=-1).min() < lim]
+
+    def _decision_variables(self, blocks, couple):
+        """``(block, i, j)`` of each gain entry of Eq. (14) and its absolute key (for the shifted plan)."""
+        params, keys = [], []
+        for b, blk in enumerate(blocks):
+            for i in range(self.n):
+                params.append((b, i, i))
+                keys.append((blk, i, i))
+            for i, j in couple:
+                params += [(b, i, j), (b, j, i)]
+                keys += [(blk, i, j), (blk, j, i)]
+        return np.asarray(params, int), keys
+
+    def _warm_start(self, prob, keys):
+        """The shifted previous plan (Eq. (A.5); zero for new entries) and the warm start SLSQP gets.
+
+        A second warm start, "hold": ``K_ii = -lambda_i`` keeps every error where it is (Eq. (13) with
+        ``K + Lambda = 0`` on the diagonal).  Used when it violates the constraints less than the shifted plan --
+        typically right after a detection, when the shifted plan is ``K = 0``.
+        """
+        st, params = self.settings, prob.pred.params
+        shifted = np.array([self.prev_theta.get(key, 0.0) for key in keys]) / prob.scale
+        x0 = shifted
+        if st.hold_start and len(x0):
+            hold = x0.copy()
+            diag = params[:, 1] == params[:, 2]
+            hold[diag] = -self.model.lam[params[diag, 1]] / prob.scale
+            v_shift = prob.violation(x0)
+            if v_shift > st.feas_tol and prob.violation(hold) < v_shift:
+                x0 = hold
+        return shifted, x0
+
+    def _reconstruct(self, obs, mm):
+        """Errors at ticks ``k-mm..k`` from the newest samples and the in-flight inputs (Fig. 2, Eq. (10))."""
+        k, n, model = obs.tick, self.n, self.model
+        delta = self.delta
+        E_hist = np.zeros((mm + 1, n, 2))
+        newest = np.full(n, -1)
+        for i in range(n):
+            if np.isfinite(obs.t_sample[i]):
+                s = int(round(obs.t_sample[i] / delta))
+                self.samples[i][s] = obs.q_meas[i].copy()
+                newest[i] = s
+        first = k - mm
+        lo = int(min(first, newest.min()))
+        ticks = np.arange(lo, k + 1)
+        qd = self._desired(ticks)
+        for i in range(n):
+            s = newest[i]
+            traj = np.zeros((len(ticks), 2))
+            # measured values for ticks <= s (hold the oldest known further back)
+            known = self.samples[i]
+            last = known[s] - qd[s - lo, i]
+            for idx in range(s - lo, -1, -1):  # backwards from s: older samples, held where missing
+                tk = ticks[idx]
+                if tk in known:
+                    last = known[tk] - qd[idx, i]
+                traj[idx] = last
+            # forward from s to k with the in-flight inputs: e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
+            e = traj[s - lo].copy()
+            for tk in range(s, k):
+                u0 = self.sent.get(tk - model.m)
+                u1 = self.sent.get(tk - model.m - 1)
+                e = model.Ad[i] * e + (model.G0[i] * u0[i] if u0 is not None else 0.0) + (model.G1[i] * u1[i] if u1 is not None else 0.0)
+                traj[tk + 1 - lo] = e
+            E_hist[:, i] = traj[first - lo :]
+        for i in range(n):  # drop samples that can no longer be needed
+            for tk in [t for t in self.samples[i] if t < k - _KEEP_TICKS]:
+                del self.samples[i][tk]
+        return E_hist
+
+    def _desired(self, ticks):
+        """Desired positions (T, N, 2) at ``ticks`` [m], cached per tick until a detection bends a path (Section 2)."""
+        planner = self.ctx.planner
+        version = planner.detected.tobytes()
+        if version != self._qd_version:
+            self._qd, self._qd_version = {}, version
+        cache = self._qd
+        missing = [int(t) for t in ticks if int(t) not in cache]
+        if missing:
+            qd, _ = planner.desired_series(np.asarray(missing, float) * self.delta)
+            cache.update(zip(missing, qd))
+            if len(cache) > 4 * (self.H + 64):  # keep the window in use
+                lo = int(min(ticks))
+                for t in [t for t in cache if t < lo]:
+                    del cache[t]
+        return np.stack([cache[int(t)] for t in ticks])
+
+    def _predictor(self, mm, bt, params):
+        """The :class:`Predictor` of this structure, built once (Remark 1)."""
+        key = (mm, bt.tobytes(), params.tobytes())
+        pred = self._predictors.get(key)
+        if pred is None:
+            if len(self._predictors) > 256:
+                self._predictors.clear()
+            pred = self._predictors[key] = Predictor(self.model, mm, self.H, bt, params)
+        return pred
+
+    def _record_sent(self, k, u, obs):
+        u = np.array(u, float)
+        u[~obs.link_up] = 0.0
+        self.sent[k] = u
+        for old in [t for t in self.sent if t < k - _KEEP_TICKS]:
+            del self.sent[old]
+
+    # -- the solver ----------------------------------------------------------------------
+    def _solve(self, prob, x0, zero, t0, gamma):
+        """SLSQP on the scaled problem, keeping the best feasible point seen, then the fallback (Remark 1)."""
+        st = self.settings
+        prob.select(x0, st.prune)
+        best = _BestFeasible(prob, st.feas_tol)
+        v0 = best.note(x0, always=True)
+        info = {"warm_violation": v0, "nit": 0}
+        guaranteed = (prob.gamma is not None and gamma > 0) or st.terminal == "hard"
+        feasible_label = "solved" if guaranteed else "solved:gamma<=0"
+        if len(x0) == 0:
+            return x0, feasible_label if v0 <= st.feas_tol else "infeasible:fallback=zero", info
+        status, res = self._minimize(prob, x0, best, info, t0 + st.time_budget)
+        info["n_eval"] = prob.n_eval
+        if best.x is not None:
+            labels = {"cap": "cap:best-feasible", "solver-error": "solver-error:fallback"}
+            return best.x, labels.get(status, feasible_label), info
+        return self._fallback(prob, x0, zero, res, status, info)
+
+    def _minimize(self, prob, x0, best, info, budget_end):
+        """SLSQP from ``x0``, repeated on an extended selection or from its last iterate while infeasible.
+
+        Returns ``(status, res)``: ``status`` is ``None``, ``"cap"`` (budget spent) or ``"solver-error"``.
+        """
+        st = self.settings
+        # cost scaled to O(1) at the warm start; the floor is the cost of a 1-mm error over the horizon
+        jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
+        bounds = [(-st.gain_bound / prob.scale, st.gain_bound / prob.scale)] * len(x0)
+        evals = [0]
+
+        def fun(x):
+            evals[0] += 1
+            if evals[0] > st.max_evals or time.perf_counter() > budget_end:
+                raise _Budget
+            J = prob.objective_value(x)
+            best.note(x)
+            return J * jscale
+
+        def grad(x):  # SLSQP asks for it at its iterates only, not at line-search points
+            return prob.gradient(x) * jscale
+
+        res, start = None, x0
+        try:
+            for attempt in range(st.restarts + 2):
+                rows = {"type": "ineq", "fun": prob.constraints, "jac": prob.constraints_jac}
+                cons = [rows] if prob.n_selected else []
+                res = minimize(fun, start, jac=grad, method="SLSQP", bounds=bounds, constraints=cons,
+                               options={"maxiter": st.maxiter, "ftol": st.ftol})
+                info["nit"] += int(res.nit)
+                info.update(slsqp_status=int(res.status), message=str(res.message))
+                if best.note(res.x, always=True) <= st.feas_tol:
+                    break
+                # infeasible: add any left-out row that is violated, else restart SLSQP from its last iterate
+                # (a fresh quasi-Newton model), at most `restarts` times
+                if not prob.extend_selection(res.x, st.prune) and attempt >= st.restarts:
+                    break
+                start = res.x
+        except _Budget:
+            info["capped"] = True
+            return "cap", res
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError, SolverError) as exc:
+            info["exception"] = f"{type(exc).__name__}: {exc}"
+            return "solver-error", res
+        return None, res
+
+    def _fallback(self, prob, x0, zero, res, status, info):
+        """Nothing feasible was seen: the documented fallback (``K = 0``, or the least-violating candidate)."""
+        if self.settings.fallback == "zero":
+            info["violation"] = prob.violation(zero)
+            return zero, "solver-error:fallback" if status == "solver-error" else "infeasible:fallback=zero", info
+        cands = [("shifted", x0), ("zero", zero)]
+        if res is not None:
+            cands.append(("least-violation", res.x))
+        vbest, name, c = min(((prob.violation(c), name, c) for name, c in cands), key=lambda r: r[0])
+        info["violation"] = vbest
+        if status == "solver-error":
+            return c, "solver-error:fallback", info
+        return c, f"infeasible:fallback={name}", info
+
+
+def _check_conditions(scenario, st):
+    """Refuse parameters that break Eq. (15) or make Eq. (29) unsatisfiable at the loop's largest delay."""
+    ctrl = scenario.controller
+    lam = np.full(scenario.n_robots, ctrl.lam)
+    dmax = max_sampling_interval(lam)
+    if not (ctrl.delta < dmax):
+        raise ConditionError(
+            f"controller.delta: Eq. (15) requires delta < {dmax:.6g} s for lambda = {ctrl.lam} 1/s, got {ctrl.delta} s"
+        )
+    net = scenario.network
+    tau = loop_delay_bound(ctrl.delta, net.delay_ac.upper_bound, net.tau_ca_bar)
+    tmax = max_delay(lam, ctrl.delta)
+    if not (tau < tmax):
+        raise ConditionError(
+            f"network delays: Eq. (29) can be met only for tau < {tmax:.6g} s at delta = {ctrl.delta} s, "
+            f"got tau = ceil(tau_ac_bar / delta) delta + tau_ca_bar = {tau:.6g} s"
+        )
+    if st.horizon < ctrl.delta:
+        raise ParameterError(f"mpc.horizon: expected >= delta = {ctrl.delta} s, got {st.horizon} s")

@@ -1,0 +1,373 @@
+"""Prediction of the sampled delay loop and its sensitivities to the gains: Eq. (22) and Remark 1.
+
+Section 3 of the paper.  The MPC predicts the error over the horizon with
+the delayed error dynamics
+
+.. math::  \\dot E(s) = K E(s - \\tau) + \\Lambda E(s), \\quad E_t = \\bar E_t   \\qquad (22)
+
+(= Eq. (13) from the current error on), solved, as Remark 1 allows, on its
+zero-order-hold discretization (:mod:`reference.error_dynamics`): with
+``tau_ca_bar = m delta + eps``,
+
+.. math::  E[n+1] = A_d E[n] + G_0 u[n-m] + G_1 u[n-m-1], \\qquad u[n] = K_{b(n)} E[n - m_{meas}],
+
+where ``m_meas`` is the age in ticks of the measurement the input of tick
+``n`` uses and ``b(n)`` the gain block of tick ``n``.  The decision variables
+``theta_p = K_b[i, j]`` enter linearly through ``u``; their forward
+sensitivities ``S_p = dE / d theta_p`` obey the same recursion, driven by the
+direct terms ``D_p[n] = e_i E_j[n - m_meas]`` on the ticks whose input uses
+``theta_p``.  The measurement age is at most ``ceil(tau_ac_bar / delta)``
+ticks, so the largest total delay of the loop is
+``ceil(tau_ac_bar / delta) delta + tau_ca_bar`` (:func:`loop_delay_bound`,
+the ``tau`` of Eq. (29)).  :meth:`Predictor.run` is the recursion of
+:func:`reference.error_dynamics.predict` (``tests/test_mpc.py`` checks the
+identity for ``E`` and ``U``), computed by one of two equivalent methods
+(:class:`Predictor`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg.lapack import dtbtrs
+
+from ..exceptions import ParameterError, SolverError
+
+__all__ = ["BANDED_MAX_ROBOTS", "loop_delay_bound", "Predictor", "Prediction"]
+
+#: Up to this many robots :class:`Predictor` uses the banded solve, above it the chunked recursion
+#: (measured crossover on this machine: about equal at N = 7-8, chunked 1.5-3x faster at N = 10-20;
+#: ``python -m benchmarks.bench_predictor``, ``benchmarks/README.md``).
+BANDED_MAX_ROBOTS = 7
+
+# Fraction of delta by which an arrival may miss the tick grid and still count at that tick: the simulator's
+# slack (reference.simulation), so that a delay that is a multiple of delta counts exactly that many ticks.
+_AGE_SLACK = 1e-9
+
+
+def loop_delay_bound(delta, tau_ac_bar, tau_ca_bar):
+    """Largest total delay ``tau`` of the sampled loop [s], as the predictor counts it (Eqs. (13), (29)).
+
+    A sample taken at tick ``s`` arrives ``tau_ac <= tau_ac_bar`` later and is
+    used from the first tick at or after its arrival, so its age
+    ``round((t - t_s) / delta)`` is at most ``ceil(tau_ac_bar / delta)`` ticks;
+    the buffer adds ``tau_ca_bar``.  (A lost sample makes the newest one older:
+    packet loss is not a delay and is not covered.)
+
+    Parameters
+    ----------
+    delta : float
+        Sampling interval [s].
+    tau_ac_bar : float
+        Upper bound of the uplink delay [s].
+    tau_ca_bar : float
+        Downlink bound the buffer enforces [s].
+
+    Returns
+    -------
+    tau : float
+        ``ceil(tau_ac_bar / delta) delta + tau_ca_bar`` [s].
+    """
+    ticks = max(0, math.ceil(tau_ac_bar / delta - _AGE_SLACK))
+    return ticks * delta + tau_ca_bar
+
+
+class Prediction:
+    """One prediction of :meth:`Predictor.run` (Eq. (22)): errors, inputs, and sensitivities on demand.
+
+    Attributes
+    ----------
+    E : ndarray, shape (H + 1, N, 2)
+        Errors at ticks ``0..H`` [m].
+    U : ndarray, shape (H, N, 2)
+        Inputs computed at ticks ``0..H-1`` [m/s].
+    """
+
+    __slots__ = ("E", "U", "_predictor", "_work", "_S")
+
+    def __init__(self, predictor, E, U, work):
+        self.E, self.U = E, U
+        self._predictor, self._work, self._S = predictor, work, None
+
+    @property
+    def S(self):
+        """Sensitivities ``dE[0..H] / d theta``, shape (H + 1, N, 2, P) [m per 1/s], computed once (Remark 1)."""
+        if self._S is None:
+            self._S = self._predictor._sensitivities(self._work)
+        return self._S
+
+
+class Predictor:
+    """Predicted errors of the sampled delay loop and their sensitivities to the gains (Eq. (22), Remark 1).
+
+    The recursion of :func:`reference.error_dynamics.predict`,
+    ``E[n+1] = A_d E[n] + G_0 u[n-m] + G_1 u[n-m-1]``,
+    ``u[n] = K_{b(n)} E[n - m_meas]``, and the forward sensitivities
+    ``S_p = dE / d theta_p``, which obey the same recursion driven by the
+    direct terms ``D_p[n] = e_i E_j[n - m_meas]`` on the ticks whose input
+    uses ``theta_p = K_b[i, j]``.  A parameter's sensitivity is zero until
+    its block's first input acts.  Two equivalent ways of computing them
+    (tested against each other and against the plain recursion):
+
+    ``"banded"``
+        The recursion over the horizon is one unit lower-triangular banded
+        linear system in ``E[1..H]`` (tick-major, robot-minor; the two
+        coordinates are two right-hand sides),
+
+        .. math::
+            E[t] - A_d E[t-1] - G_0 K_{b(t-1-m)} E[t-1-m-m_{meas}]
+                 - G_1 K_{b(t-2-m)} E[t-2-m-m_{meas}] = \\text{(history terms)},
+
+        with a band ``(m + m_meas + 3) N - 1`` wide, solved by LAPACK's
+        ``dtbtrs``; the sensitivities solve the same system (each block's
+        columns on the trailing rows only).  Few Python steps, but the band
+        is dense, so the work grows like ``N^2 P``.
+    ``"chunked"``
+        The recursion itself, advancing ``m + m_meas + 1`` ticks per
+        vectorized step (the loop delay makes them independent), carrying
+        only the sensitivity columns of the blocks begun so far.  Less
+        arithmetic for many robots, more Python steps.
+
+    ``method=None`` picks ``"banded"`` up to :data:`BANDED_MAX_ROBOTS` robots
+    (the measured crossover, ``benchmarks/README.md``).
+
+    Parameters
+    ----------
+    model : reference.error_dynamics.DiscreteDelayModel
+    m_meas : int
+        Measurement age [ticks].
+    steps : int
+        Number of predicted ticks ``H``.
+    block_of_tick : ndarray, shape (H,) of int
+        Gain block of the input computed at each future tick; ``-1`` = zero gains.
+    params : ndarray, shape (P, 3) of int
+        ``(block, i, j)`` of each parameter: ``K_block[i, j] = theta_p``.
+    method : {"banded", "chunked"}, optional
+    """
+
+    def __init__(self, model, m_meas, steps, block_of_tick, params, method=None):
+        self.model = model
+        n = self.n = model.n_robots
+        self.m = model.m
+        self.mm = int(m_meas)
+        H = self.H = int(steps)
+        self.bt = np.asarray(block_of_tick, int)
+        self.params = np.asarray(params, int).reshape(-1, 3)
+        self.P = len(self.params)
+        self.p_block, self.p_row, self.p_col = self.params.T
+        self.nb = int(max(self.bt.max(initial=-1), self.p_block.max(initial=-1))) + 1  # blocks with a tick or a parameter
+        # mask[n, p] = 1 if the input at tick n uses parameter p
+        self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
+        if method is None:
+            method = "banded" if n <= BANDED_MAX_ROBOTS else "chunked"
+        if method not in ("banded", "chunked"):
+            raise ParameterError(f"method: expected 'banded' or 'chunked', got {method!r}")
+        if H < 1:
+            raise ParameterError(f"steps: expected a horizon of at least 1 tick, got {H}")
+        self.method = method
+        if method == "banded":
+            self._init_banded()
+        else:
+            self._init_chunked()
+
+    def gains(self, theta):
+        """Block matrices ``K_b`` (nb, N, N) from ``theta`` (Eq. (14) entries) (Remark 1)."""
+        K = np.zeros((max(self.nb, 1), self.n, self.n))
+        if self.P:
+            K[self.p_block, self.p_row, self.p_col] = theta
+        return K
+
+    def _gains_per_tick(self, theta):
+        Kt = np.zeros((self.H, self.n, self.n))
+        act = self.bt >= 0
+        Kt[act] = self.gains(theta)[self.bt[act]]
+        return Kt
+
+    def run(self, theta, E_hist, u_hist):
+        """Predict ``E[0..H]`` and ``U[0..H-1]`` at the gains ``theta`` (Eq. (22) discretized, Remark 1).
+
+        The sensitivities ``dE / d theta`` are computed on the first access to
+        :attr:`Prediction.S` (a line-search point needs the errors only).
+
+        Parameters
+        ----------
+        theta : ndarray, shape (P,)
+            Gain entries ``K_block[i, j]`` in the order of ``params`` [1/s].
+        E_hist : ndarray, shape (m_meas + 1, N, 2)
+            Errors at ticks ``-m_meas..0`` [m] (Eq. (22): ``E_t = bar E_t``).
+        u_hist : ndarray, shape (m + 1, N, 2)
+            Inputs sent at ticks ``-(m+1)..-1`` [m/s], still in flight or acting.
+
+        Returns
+        -------
+        Prediction
+
+        Raises
+        ------
+        SolverError
+            If LAPACK reports a failure of the triangular solve.
+        """
+        if self.method == "chunked":
+            Efull, _, Kt = self._chunked(theta, E_hist, u_hist, False)
+            return Prediction(self, Efull[self.mm :], Kt @ Efull[: self.H], (theta, E_hist, u_hist))
+        E, U, work = self._banded_errors(theta, E_hist, u_hist)
+        return Prediction(self, E, U, work)
+
+    def _sensitivities(self, work):
+        """``dE[0..H] / d theta`` (H + 1, N, 2, P) from the ``work`` of :meth:`run` (Eq. (22), Remark 1)."""
+        if self.method == "chunked":
+            return self._chunked(*work, True)[1]
+        return self._banded_sensitivities(*work)
+
+    # -- banded ------------------------------------------------------------------
+    def _init_banded(self):
+        n, m, mm, H, model = self.n, self.m, self.mm, self.H, self.model
+        # band storage of the system matrix (LAPACK, lower): ab[k, c] = A[c + k, c]
+        self.kd = (m + mm + 3) * n - 1
+        I, J = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
+        ab[0] = 1.0
+        self._ab = ab
+        self._ad = -np.tile(model.Ad, max(H - 1, 0))  # added after the gain entries (they share a diagonal if m + mm = 0)
+        # E[t'] (t' >= 1) enters the row of tick t' + 1 + m + mm through the input of tick t' + mm (G_0),
+        # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1)
+        self._band = []
+        for lag, G in ((1, model.G0), (2, model.G1)):
+            tp = np.arange(1, H - m - mm - lag + 1)
+            k = np.broadcast_to((lag + m + mm) * n + I - J, (len(tp), n, n))
+            c = ((tp - 1) * n)[:, None, None] + J[None]
+            self._band.append((k, c, tp + mm, -G[None, :, None]))
+        self._g0p = model.G0[self.p_row][None, :, None]
+        self._g1p = model.G1[self.p_row][None, :, None]
+        # (columns, first unknown row) per block whose inputs act within the horizon (a slice when the
+        # block's parameters are contiguous, as MPCController orders them)
+        self._blocks = []
+        for b in np.unique(self.p_block):
+            ticks = np.flatnonzero(self.bt == b)
+            cols = np.flatnonzero(self.p_block == b)
+            if len(ticks) and ticks[0] + m + 1 <= H:
+                if np.all(np.diff(cols) == 1):
+                    cols = slice(int(cols[0]), int(cols[-1]) + 1)
+                self._blocks.append((cols, int(ticks[0] + m) * n))
+
+    def _banded_errors(self, theta, E_hist, u_hist):
+        n, H, m, mm = self.n, self.H, self.m, self.mm
+        model = self.model
+        Kt = self._gains_per_tick(theta)
+        ab = self._ab.copy(order="F")
+        for k, c, tick, G in self._band:
+            ab[k, c] = G * Kt[tick]
+        ab[n, : len(self._ad)] += self._ad
+        # history terms: inputs already sent (ticks < 0) and inputs of ticks 0..mm, which use E[<= 0] only
+        Uk = np.zeros((m + 1 + H, n, 2))
+        Uk[: m + 1] = u_hist
+        q = min(mm + 1, H)
+        Uk[m + 1 : m + 1 + q] = Kt[:q] @ E_hist[:q]
+        rhs = model.G0[None, :, None] * Uk[1 : H + 1] + model.G1[None, :, None] * Uk[:H]
+        rhs[0] += model.Ad[:, None] * E_hist[mm]
+        Efull = np.concatenate([E_hist, _tb_solve(ab, rhs.reshape(H * n, 2)).reshape(H, n, 2)])  # ticks -mm..H
+        return Efull[mm:], Kt @ Efull[:H], (ab, Efull)
+
+    def _banded_sensitivities(self, ab, Efull):
+        n, H, P = self.n, self.H, self.P
+        S = np.zeros((H + 1, n, 2, P))
+        if P:
+            # R[t - 1, p] = G_0 D_p[t-1-m] + G_1 D_p[t-2-m] on row i_p (the only non-zero row of D_p)
+            Dp = np.zeros((self.m + 1 + H, P, 2))  # input ticks -(m+1)..H-1, zero before tick 0
+            Dp[self.m + 1 :] = Efull[:H, self.p_col, :] * self.mask[:, :, None]
+            R = self._g0p * Dp[1 : H + 1] + self._g1p * Dp[:H]  # (H, P, 2)
+            flat = S[1:].reshape(H * n, 2, P)
+            for cols, r0 in self._blocks:
+                t0 = r0 // n  # r0 is a multiple of n: the block's first row tick, minus 1
+                rows = self.p_row[cols]
+                w = len(rows)
+                b = np.zeros((H - t0, n, w, 2))
+                b[:, rows, np.arange(w), :] = R[t0:, cols, :]
+                x = _tb_solve(ab[:, r0:], b.reshape((H - t0) * n, 2 * w))
+                flat[r0:, :, cols] = x.reshape(-1, w, 2).transpose(0, 2, 1)
+        return S
+
+    # -- chunked -----------------------------------------------------------------
+    def _init_chunked(self):
+        model, H, P = self.model, self.H, self.P
+        C = self.C = max(1, self.m + self.mm + 1)
+        j = np.arange(1, C + 1)
+        # E[c + j] = Ad^j E[c] + sum_{l < j} Ad^{j-1-l} W[c + l]
+        self.powA = model.Ad[None, :] ** j[:, None]  # (C, N)
+        lag = np.subtract.outer(np.arange(C), np.arange(C))  # a - b
+        self.conv = np.where((lag >= 0)[:, :, None], model.Ad[None, None, :] ** np.maximum(lag, 0)[:, :, None], 0.0)
+        # equal lambda_i (the paper's Lambda = lambda I): scalar coefficients, one BLAS call per chunk
+        self.scalar = bool(np.all(model.lam == model.lam[0]))
+        self.powA_s = float(model.Ad[0]) ** j
+        self.conv_s = np.tril(float(model.Ad[0]) ** np.maximum(lag, 0))
+        # Parameters ordered by block: each chunk only carries the columns of the blocks begun so far
+        # (prefix[n] of them at tick n).
+        if (P == 0 or bool(np.all(np.diff(self.p_block) >= 0))) and H:
+            self.prefix = np.searchsorted(self.p_block, self.bt, side="right")
+            self.prefix[self.bt < 0] = 0
+            self.prefix = np.maximum.accumulate(self.prefix)
+        else:
+            self.prefix = np.full(H, P)
+
+    def _chunked(self, theta, E_hist, u_hist, sens):
+        """Errors from tick ``-m_meas`` on (mm + H + 1, N, 2), sensitivities from tick 0 on (or None), gains per tick."""
+        n, H, C = self.n, self.H, self.C
+        mm, m = self.mm, self.m
+        P = self.P if sens else 0
+        Kt = self._gains_per_tick(theta)
+        # Z[..., 0] = E and Z[..., 1:] = dE/dtheta; V[..., 0] = u and V[..., 1:] = du/dtheta
+        Z = np.zeros((mm + H + 1, n, 2, 1 + P))
+        Z[: mm + 1, :, :, 0] = E_hist
+        V = np.zeros((m + 1 + H, n, 2, 1 + P))
+        V[: m + 1, :, :, 0] = u_hist
+        if self.scalar:
+            a_pow, conv = self.powA_s, self.conv_s
+            g0, g1 = float(self.model.G0[0]), float(self.model.G1[0])
+        else:
+            G0 = self.model.G0[:, None, None]
+            G1 = self.model.G1[:, None, None]
+        e0, u0 = mm, m + 1  # E indices start at tick -mm, u indices at tick -(m+1)
+        pidx = np.arange(self.P)
+        e_done = 0  # E known up to tick e_done
+        u_done = -1  # u known up to tick u_done
+        while e_done < H:
+            # inputs computable: u[n] = K_n E[n - mm] needs E up to n - mm  ->  n <= e_done + mm
+            u_hi = min(H - 1, e_done + mm)
+            if u_hi > u_done:
+                a, b = u_done + 1, u_hi + 1
+                c = b - a
+                pa = int(self.prefix[b - 1]) if P else 0
+                Zd = Z[a - mm + e0 : b - mm + e0, :, :, : 1 + pa]  # (c, N, 2, 1+pa)
+                Vc = np.matmul(Kt[a:b], Zd.reshape(c, n, 2 * (1 + pa))).reshape(c, n, 2, 1 + pa)
+                if pa:
+                    # direct term: d u_i / d theta_p = E_j for the parameter (block, i, j) in use at the tick
+                    X = Zd[..., 0][:, self.p_col[:pa], :] * self.mask[a:b, :pa, None]  # (c, pa, 2)
+                    Vc[:, self.p_row[:pa], :, 1 + pidx[:pa]] += X.transpose(1, 0, 2)
+                V[a + u0 : b + u0, :, :, : 1 + pa] = Vc
+                u_done = u_hi
+            # errors computable: E[n+1] = Ad E[n] + G0 u[n-m] + G1 u[n-m-1]  ->  n <= u_done + m
+            e_hi = min(H, u_done + m + 1)
+            c = e_hi - e_done
+            lo = e_done - m + u0
+            last_u = e_hi - 1 - m  # newest input this chunk uses
+            pe = int(self.prefix[min(max(last_u, 0), H - 1)]) if (P and last_u >= 0) else 0
+            pe = max(pe, int(self.prefix[min(max(e_done - m - 1, 0), H - 1)]) if (P and e_done - m - 1 >= 0) else 0)
+            w = 1 + pe
+            base = Z[e_done + e0, :, :, :w]
+            if self.scalar:
+                W = g0 * V[lo : lo + c, :, :, :w] + g1 * V[lo - 1 : lo - 1 + c, :, :, :w]
+                Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = a_pow[:c, None, None, None] * base[None] + (conv[:c, :c] @ W.reshape(c, -1)).reshape(c, n, 2, w)
+            else:
+                W = G0 * V[lo : lo + c, :, :, :w] + G1 * V[lo - 1 : lo - 1 + c, :, :, :w]
+                Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = self.powA[:c, :, None, None] * base[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], W)
+            e_done = e_hi
+        return Z[:, :, :, 0], (Z[e0:, :, :, 1:] if sens else None), Kt
+
+
+def _tb_solve(ab, b):
+    """Solve ``A x = b``, ``A`` unit lower triangular in LAPACK band storage ``ab`` (Remark 1 predictor)."""
+    x, info = dtbtrs(ab, b, uplo="L", diag="U")
+    if info != 0:
+        raise SolverError(f"banded triangular solve (LAPACK dtbtrs): expected info = 0, got {info}")
+    return x
