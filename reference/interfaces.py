@@ -15,7 +15,15 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["ControlContext", "Observation", "ControlOutput", "Controller", "Plant"]
+__all__ = ["TIME_SLACK", "ControlContext", "Observation", "ControlOutput", "Controller", "Plant"]
+
+#: Time slack of the tick grid, as a fraction of ``delta``: an uplink packet due within this much after a tick
+#: counts as arrived at it, and a packet application within this much of a plant-step boundary happens at that
+#: boundary.  ``t_s + tau_ac`` and ``t_sent + tau_ca_bar`` are float sums that miss the grid ``n delta`` by an
+#: ulp either way; without the slack a constant delay that is a multiple of ``delta`` gives a measurement age
+#: that flips between ``m`` and ``m + 1`` ticks, and applications make zero-length plant steps.  The simulator
+#: applies it (Fig. 2) and the MPC counts measurement ages with it (Eq. (29)).
+TIME_SLACK = 1e-9
 
 
 @dataclass(frozen=True)

@@ -34,17 +34,9 @@ from threadpoolctl import threadpool_limits
 from . import kinematics
 from .control_law import OnboardLaw
 from .geometry import rect_distance
-from .interfaces import ControlContext, Observation
+from .interfaces import TIME_SLACK, ControlContext, Observation
 
 __all__ = ["World", "SimResult", "simulate"]
-
-# Time slack, as a fraction of delta (this module's choice): an uplink packet due within this
-# much after a tick counts as arrived at it, and a packet application within this much of a
-# plant-step boundary happens at that boundary.  t_s + tau_ac and t_sent + tau_ca_bar are
-# float sums that miss the tick grid n * delta by an ulp either way; without the slack a
-# constant delay that is a multiple of delta gives a measurement age that flips between
-# m and m + 1 ticks, and applications make zero-length plant steps.
-_TIME_SLACK = 1e-9
 
 # Longest plant step [s]: the plant may ask for shorter ones (its max_step), never longer.
 _MAX_PLANT_STEP = 1e-3
@@ -379,7 +371,7 @@ def _simulate(scenario, controller, world, *, duration, progress):
     rec, events, aborted = _Recorder(), [], None
     bar = _Progress(ticks, progress)
     n_sub = max(1, int(math.ceil(delta / min(world.plant.max_step, _MAX_PLANT_STEP) - 1e-9)))
-    slack = _TIME_SLACK * delta
+    slack = TIME_SLACK * delta
     for k in range(ticks):
         t = k * delta
         try:

@@ -159,3 +159,25 @@ def test_bad_inputs_are_rejected_naming_the_argument():
         total_input(e, e, e, [1, 1], np.zeros((2, 2)), -1.0, link_up=[1, 0])
     with pytest.raises(ShapeError, match=r"link_up: expected shape \(2,\)"):
         error_rate(e, e, [1, 1], np.zeros((2, 2)), -1.0, link_up=np.array([True]))
+
+
+@given(
+    e=arrays(np.float64, (3, 2), elements=st.floats(-5, 5)),
+    ed=arrays(np.float64, (3, 2), elements=st.floats(-5, 5)),
+    qdd=arrays(np.float64, (3, 2), elements=st.floats(-2, 2)),
+    lam=st.floats(-20, -0.1),
+)
+def test_eq7_onboard_law_adds_the_applied_central_input_to_the_auxiliary_input(e, ed, qdd, lam):
+    """What the simulator applies at every plant step, ``OnboardLaw.total``, is ``total_input`` of Eq. (7) when the
+    buffer applies ``u_c`` of Eq. (8) (Eq. (11): zero on a failed link)."""
+    from reference.control_law import OnboardLaw, central_input_matrix
+
+    alpha, k = np.array([-5.0, -4.0, -3.0]), np.full((3, 3), -1.0)
+    K = gain_matrix(alpha, k)
+    law = OnboardLaw(lam, 3)
+    for up in (np.array([True, True, True]), np.array([True, False, True])):
+        u_c = central_input_matrix(ed, K) * up[:, None]
+        u, u_a = law.total(u_c, e, qdd)
+        np.testing.assert_allclose(u, total_input(e, ed, qdd, alpha, k, lam, link_up=up), rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(u_a, auxiliary_input(e, qdd, lam))
+        np.testing.assert_allclose(u_c, central_input(ed, alpha, k) * up[:, None], rtol=1e-12, atol=1e-12)

@@ -32,17 +32,18 @@ def index_rows(text=None):
     rows = []
     for line in text[start:end].splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 3 and not set(cells[0]) <= set("-: ") and cells[0] != "paper":
+        if len(cells) == 3 and not set(cells[0]) <= set("-: ") and cells[1:] != ["code", "test"]:
             rows.append(tuple(cells))
     return rows
 
 
 def _resolve(dotted):
-    """The object ``reference.<dotted>`` (module, then attributes), or ``None``."""
+    """The object ``reference.<dotted>`` (or ``validation.<...>`` as written), or ``None``."""
     parts = dotted.split(".")
+    root = [] if parts[0] == "validation" else ["reference"]
     for k in range(len(parts), 0, -1):
         try:
-            obj = importlib.import_module("reference." + ".".join(parts[:k]))
+            obj = importlib.import_module(".".join(root + parts[:k]))
         except ModuleNotFoundError:
             continue
         for attr in parts[k:]:

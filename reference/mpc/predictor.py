@@ -33,6 +33,7 @@ import numpy as np
 from scipy.linalg.lapack import dtbtrs
 
 from ..exceptions import ParameterError, SolverError
+from ..interfaces import TIME_SLACK
 
 __all__ = ["BANDED_MAX_ROBOTS", "loop_delay_bound", "Predictor", "Prediction"]
 
@@ -40,10 +41,6 @@ __all__ = ["BANDED_MAX_ROBOTS", "loop_delay_bound", "Predictor", "Prediction"]
 #: (measured crossover on this machine: about equal at N = 7-8, chunked 1.5-3x faster at N = 10-20;
 #: ``python -m benchmarks.bench_predictor``, ``benchmarks/README.md``).
 BANDED_MAX_ROBOTS = 7
-
-# Fraction of delta by which an arrival may miss the tick grid and still count at that tick: the simulator's
-# slack (reference.simulation), so that a delay that is a multiple of delta counts exactly that many ticks.
-_AGE_SLACK = 1e-9
 
 
 def loop_delay_bound(delta, tau_ac_bar, tau_ca_bar):
@@ -69,7 +66,7 @@ def loop_delay_bound(delta, tau_ac_bar, tau_ca_bar):
     tau : float
         ``ceil(tau_ac_bar / delta) delta + tau_ca_bar`` [s].
     """
-    ticks = max(0, math.ceil(tau_ac_bar / delta - _AGE_SLACK))
+    ticks = max(0, math.ceil(tau_ac_bar / delta - TIME_SLACK))
     return ticks * delta + tau_ca_bar
 
 
