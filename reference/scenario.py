@@ -3,11 +3,11 @@
 A scenario is a TOML file (read with :mod:`tomllib`) with the sections below; every section but
 ``[[robots]]`` may be left out.  Each section is parsed once, at load, into a frozen dataclass whose fields
 carry their default (the paper's Section 4 value where the paper gives one), unit and bounds
-(:func:`reference.options.option`); ``[mpc]`` and ``[baseline]`` are parsed by the settings of their
+(declared in :mod:`reference.scenario_sections`); ``[mpc]`` and ``[baseline]`` are parsed by the settings of their
 controllers (:mod:`reference.mpc.settings`, :mod:`reference.baseline.settings`).  Unknown keys are errors,
 and every error names the key, the expected value and what was found.  The key-by-key reference,
-generated from these declarations, is ``validation/scenarios/README.md`` (:func:`format_reference`;
-``tests/test_scenario.py`` checks it is current)::
+generated from these declarations, is ``validation/scenarios/README.md``
+(:func:`validation.scenario_doc.format_reference`; ``tests/test_scenario.py`` checks it is current)::
 
     duration = 20.0
     [controller]          # delta, lambda, horizon, q_weight, rc1, rc2
@@ -41,9 +41,18 @@ import numpy as np
 from .baseline.settings import BaselineOptions, parse_baseline
 from .exceptions import ReferenceError_, ScenarioError
 from .mpc.settings import MPCOptions, parse_mpc
-from .network import DelayModel, delay_model_from_table
-from .options import Table, describe, is_number, option, parse_section
+from .options import Table, is_number, parse_section
 from .paths import ArcPath, LinePath
+from .scenario_sections import (
+    RENAMED,
+    SECTIONS,
+    ControllerParams,
+    FixedGains,
+    NetworkParams,
+    PlannerParams,
+    PlantParams,
+    RobotParams,
+)
 
 __all__ = [
     "ControllerParams",
@@ -58,152 +67,7 @@ __all__ = [
     "scenario_from_dict",
     "translate_scenario",
     "permute_scenario",
-    "format_reference",
 ]
-
-#: Keys renamed to the paper's symbols: the old spelling gets an error that says the new one.
-RENAMED = {"controller.sampling": "delta", "network.delay_ca_bound": "tau_ca_bar"}
-
-
-# ----------------------------------------------------------------------------- sections
-
-
-def _raw(value, where):
-    """Keep a value as written; :func:`_gains` checks it once the robot count is known."""
-    return value
-
-
-@dataclass(frozen=True)
-class ControllerParams:
-    """``[controller]``: the central controller of Section 3 (Eqs. (13), (15), (21)-(25)).
-
-    Attributes
-    ----------
-    delta : float
-        Sampling interval [s]; the paper never states it (``paper_notes.md``).
-    lam : float
-        ``Lambda = lam * I`` [1/s], ``< 0`` (file key ``lambda``).
-    horizon : float
-        Prediction horizon ``T_p`` [s].
-    q_weight : float
-        ``Q = q_weight * I`` of Eq. (21).
-    rc1, rc2 : float
-        Radii of Eqs. (5), (6) [m].
-    """
-
-    delta: float = option(0.01, unit="s", lo=0.0, lo_open=True, doc="sampling interval delta (paper silent; our choice)")
-    lam: float = option(-10.0, unit="1/s", hi=0.0, hi_open=True, key="lambda",
-                        doc="Lambda = lambda I; < 0 keeps a robot on its path alone (Eq. (11); Section 4: -10)")
-    horizon: float = option(0.1, unit="s", lo=0.0, lo_open=True, doc="prediction horizon T_p (Section 4: 0.1)")
-    q_weight: float = option(1.0, lo=0.0, lo_open=True, doc="Q = q_weight I of Eq. (21) (Section 4: 1)")
-    rc1: float = option(0.9, unit="m", lo=0.0, doc="robot-robot radius R_c1 of Eq. (5) (Section 4: 0.9)")
-    rc2: float = option(0.75, unit="m", lo=0.0, doc="robot-obstacle radius R_c2 of Eq. (6) (Section 4: 0.75)")
-
-
-@dataclass(frozen=True)
-class FixedGains:
-    """``[fixed]``: constant gains of Eq. (8) for the ``fixed`` controller.
-
-    Attributes
-    ----------
-    alpha : float or list
-        ``alpha_i`` [1/s]: one number for every robot, or a list of N.
-    k : float or list
-        ``k_ij`` [1/s]: one number for every pair, or an N x N list (diagonal ignored).
-    """
-
-    alpha: object = option(-5.0, kind="gains", unit="1/s", doc="alpha_i: a number (every robot) or a list of N",
-                           parse=_raw)
-    k: object = option(-1.0, kind="gains", unit="1/s", doc="k_ij: a number (every pair) or an N x N list", parse=_raw)
-
-
-@dataclass(frozen=True)
-class NetworkParams:
-    """``[network]``: the delay channel of Fig. 2 (Section 2).
-
-    Attributes
-    ----------
-    delay_ac : reference.network.DelayModel
-        Uplink delay ``tau_ac`` [s].
-    delay_ca : reference.network.DelayModel or None
-        Actual downlink delay ``tau_ca`` [s]; ``None``: uniform on ``[0, tau_ca_bar]``.  Packets later than
-        ``tau_ca_bar`` are never applied.
-    tau_ca_bar : float
-        Downlink bound the buffer enforces [s].
-    loss : float
-        Packet-loss probability, each direction.
-    seed : int
-        Seed of the channel's random streams.
-    on_missing : str
-        What a robot applies when a packet is missing: ``"zero"`` (Eq. (11)) or ``"hold"``.
-    """
-
-    delay_ac: DelayModel = option(None, factory=lambda: DelayModel.uniform(0.02, 0.03), unit="s",
-                                  parse=delay_model_from_table,
-                                  doc="uplink delay model tau_ac (constant, uniform or trace)")
-    delay_ca: DelayModel | None = option(None, unit="s", parse=delay_model_from_table,
-                                         doc="actual downlink delay model; absent: uniform on [0, tau_ca_bar]")
-    tau_ca_bar: float = option(0.025, unit="s", lo=0.0,
-                               doc="downlink bound of the buffer (with mean tau_ac 0.025 s: total 0.05 s, Section 4)")
-    loss: float = option(0.0, lo=0.0, hi=1.0, doc="packet-loss probability, each direction")
-    seed: int = option(1, lo=0, doc="seed of the channel's random streams")
-    on_missing: str = option("zero", choices=("zero", "hold"), doc="input when a packet is missing (zero: Eq. (11))")
-
-    @property
-    def downlink(self):
-        """The downlink delay model in force: ``delay_ca``, or uniform on ``[0, tau_ca_bar]`` (Fig. 2)."""
-        return self.delay_ca if self.delay_ca is not None else DelayModel.uniform(0.0, self.tau_ca_bar)
-
-
-@dataclass(frozen=True)
-class RobotParams:
-    """``[robot]``: geometry and limits (Eqs. (1)-(3)).
-
-    Attributes
-    ----------
-    d : float
-        Offset of the controlled point ``q_i`` ahead of the wheel axis [m] (Eq. (2)).
-    v_max, omega_max : float or None
-        Optional limits on ``|v|`` [m/s] and ``|omega|`` [rad/s].
-    """
-
-    d: float = option(0.1, unit="m", lo=0.0, lo_open=True, doc="offset d of the controlled point (Eq. (2))")
-    v_max: float | None = option(None, kind="float?", unit="m/s", lo=0.0, lo_open=True, doc="limit on |v| (absent: none)")
-    omega_max: float | None = option(None, kind="float?", unit="rad/s", lo=0.0, lo_open=True,
-                                     doc="limit on |omega| (absent: none)")
-
-
-@dataclass(frozen=True)
-class PlannerParams:
-    """``[planner]``: online obstacle correction (Section 2, ref. [30]).
-
-    Attributes
-    ----------
-    sensing_range : float
-        A robot detects a rectangle within this distance [m].
-    clearance : float
-        The corrected desired path keeps this distance from the rectangle [m].
-    """
-
-    sensing_range: float = option(0.95, unit="m", lo=0.0, doc="a robot detects a rectangle within this distance")
-    clearance: float = option(1.0, unit="m", lo=0.0, doc="the corrected desired path keeps this distance")
-
-
-@dataclass(frozen=True)
-class PlantParams:
-    """``[plant]``: which plant integrates Eq. (1) (Section 2).
-
-    Attributes
-    ----------
-    kind : str
-        ``"kinematic"`` (exact unicycle) or ``"mujoco"`` (physics, optional extra).
-    step : float
-        Plant integration step [s], at most 1 ms.
-    """
-
-    kind: str = option("kinematic", choices=("kinematic", "mujoco"), doc="exact unicycle or MuJoCo physics")
-    step: float = option(1e-3, unit="s", lo=0.0, lo_open=True, hi=1e-3, doc="plant integration step, at most 1 ms")
-
 
 @dataclass(frozen=True)
 class PathSpec:
@@ -276,17 +140,6 @@ class Scenario:
         return len(self.paths)
 
 
-#: The sections declared with :func:`reference.options.option`, in file order.
-SECTIONS = {
-    "controller": ControllerParams,
-    "fixed": FixedGains,
-    "network": NetworkParams,
-    "robot": RobotParams,
-    "planner": PlannerParams,
-    "plant": PlantParams,
-}
-
-
 # ----------------------------------------------------------------------------- parsing
 
 
@@ -300,23 +153,24 @@ def _section(top, name):
     return parse_section(SECTIONS[name], t.data, name)
 
 
+# The keys of each path kind: (name, kind) with kind "point" (2 numbers), "positive" (> 0) or "number".
+_PATH_KEYS = {
+    "arc": (("center", "point"), ("radius", "positive"), ("start_deg", "number"), ("end_deg", "number"),
+            ("duration", "positive")),
+    "line": (("start", "point"), ("end", "point"), ("duration", "positive")),
+}
+
+
 def _path(value, where):
     t = Table(value, where)
-    kind = t.string("kind", required=True, choices=("arc", "line"))
-    if kind == "arc":
-        params = {
-            "center": t.vector("center", 2, required=True),
-            "radius": t.number("radius", required=True, lo=0.0, lo_open=True),
-            "start_deg": t.number("start_deg", required=True),
-            "end_deg": t.number("end_deg", required=True),
-            "duration": t.number("duration", required=True, lo=0.0, lo_open=True),
-        }
-    else:
-        params = {
-            "start": t.vector("start", 2, required=True),
-            "end": t.vector("end", 2, required=True),
-            "duration": t.number("duration", required=True, lo=0.0, lo_open=True),
-        }
+    kind = t.string("kind", required=True, choices=tuple(_PATH_KEYS))
+    params = {}
+    for name, what in _PATH_KEYS[kind]:
+        if what == "point":
+            params[name] = t.vector(name, 2, required=True)
+        else:
+            params[name] = t.number(name, required=True, lo=0.0 if what == "positive" else None,
+                                    lo_open=what == "positive")
     t.done()
     spec = PathSpec(kind, params)
     try:
@@ -510,72 +364,3 @@ def permute_scenario(sc, order):
         fixed_alpha=sc.fixed_alpha[order],
         fixed_k=sc.fixed_k[np.ix_(order, order)],
     )
-
-
-# ----------------------------------------------------------------------------- the format's reference
-
-
-def _rows_markdown(rows, extra=None):
-    head = "| key | default | unit | allowed | meaning |" + (" paper setting |" if extra else "")
-    out = [head, "|" + "---|" * (6 if extra else 5)]
-    for i, r in enumerate(rows):
-        cells = [f"`{r.key}`", f"`{_show(r.default)}`", r.unit or "-", r.rule, r.doc]
-        if extra:
-            cells.append(f"`{_show(extra[i].default)}`")
-        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
-    return "\n".join(out)
-
-
-def _show(v):
-    if isinstance(v, DelayModel):
-        return v.describe()
-    if v is None:
-        return "absent"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f'"{v}"'
-    return f"{v:g}" if isinstance(v, float) else str(v)
-
-
-def _first_line(cls):
-    return (cls.__doc__ or "").strip().splitlines()[0].replace("``", "`")
-
-
-def format_reference():
-    """The key-by-key reference of the scenario format of Section 4, generated from the declarations (Markdown).
-
-    ``validation/scenarios/README.md`` is this text; ``python -m validation.scenario_doc`` rewrites it.
-
-    Returns
-    -------
-    str
-    """
-    from .baseline.settings import BaselineOptions as _B
-    from .mpc.settings import PAPER, MPCSettings
-
-    parts = [
-        "# The scenario format",
-        "",
-        "Generated from the option declarations in `reference/scenario.py`, `reference/mpc/settings.py` and",
-        "`reference/baseline/settings.py` by `python -m validation.scenario_doc`; `tests/test_scenario.py` fails",
-        "when this file and the code disagree.  Every section may be left out except `[[robots]]`.  A delay model",
-        'is a table `{ kind = "constant", value = .. }`, `{ kind = "uniform", low = .., high = .. }` or',
-        '`{ kind = "trace", values = [..], mode = "cycle" | "hold" }` [s].',
-        "",
-        "Top level: `duration` (default `20`, s, > 0): simulated time.",
-    ]
-    for name, cls in SECTIONS.items():
-        parts += ["", f"## `[{name}]`", "", _first_line(cls), "", _rows_markdown(describe(cls))]
-    parts += ["", "## `[mpc]`", "", "`setting` (`\"corrected\"` or `\"paper\"`) picks the defaults; every other key overrides one.",
-              "For `paper` the horizon defaults to `[controller] horizon`.", "",
-              _rows_markdown(describe(MPCSettings), extra=describe(MPCSettings, base=PAPER))]
-    parts += ["", "## `[baseline]`", "", _first_line(_B), "", _rows_markdown(describe(_B))]
-    parts += ["", "## `[[robots]]`, `[[obstacles]]`, `[[outages]]`", "",
-              '- `[[robots]]`: `path = { kind = "arc", center = [x, y], radius, start_deg, end_deg, duration }` or',
-              '  `{ kind = "line", start = [x, y], end = [x, y], duration }` [m, deg, s]; optional `start = [x, y, theta_deg]`,',
-              "  the pose of the wheel-axis centre (default: the offset point on the desired point, facing along the path).",
-              "- `[[obstacles]]`: `rect = [xmin, ymin, xmax, ymax]` [m].",
-              "- `[[outages]]`: `robot` (0-based), `start`, `end` [s]: the robot's link is down in `[start, end)` (Eq. (11)).",
-              ""]
-    return "\n".join(parts)

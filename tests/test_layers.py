@@ -39,6 +39,7 @@ LAYERS = {
     "reference.mpc": 3,
     "reference.baseline": 3,
     "reference.scenario": 4,
+    "reference.scenario_sections": 4,
     "reference.simulation": 4,
     "reference.assemble": 5,
     "validation": 6,

@@ -281,7 +281,7 @@ def test_renamed_key_gets_an_error_that_names_the_new_key(section, old, new):
 
 def test_format_reference_in_the_repository_is_generated_from_the_declarations():
     """``validation/scenarios/README.md`` is what ``format_reference()`` generates (``python -m validation.scenario_doc``)."""
-    from reference.scenario import format_reference
+    from validation.scenario_doc import format_reference
 
     doc = PAPER.parent / "README.md"
     assert doc.read_text() == format_reference()
@@ -291,7 +291,8 @@ def test_format_reference_lists_every_declared_key_with_its_default():
     from dataclasses import fields
 
     from reference.options import describe
-    from reference.scenario import SECTIONS, format_reference
+    from reference.scenario_sections import SECTIONS
+    from validation.scenario_doc import format_reference
 
     text = format_reference()
     for name, cls in SECTIONS.items():

@@ -2,7 +2,7 @@
 
 ``python -m validation.scenario_doc [--check]``
 
-The text is :func:`reference.scenario.format_reference`, generated from the
+The text is :func:`format_reference`, generated from the
 frozen dataclasses that parse each section of a scenario file (Section 4's
 values as their defaults), so the documentation cannot drift from the code.
 Without ``--check`` the file is (re)written; with ``--check`` nothing is
@@ -16,9 +16,76 @@ import argparse
 import sys
 from pathlib import Path
 
-from reference.scenario import format_reference
+from reference.baseline.settings import BaselineOptions
+from reference.mpc.settings import PAPER, MPCSettings
+from reference.network import DelayModel
+from reference.options import describe
+from reference.scenario_sections import SECTIONS
 
 README = Path(__file__).resolve().parent / "scenarios" / "README.md"
+
+
+def _rows_markdown(rows, extra=None):
+    head = "| key | default | unit | allowed | meaning |" + (" paper setting |" if extra else "")
+    out = [head, "|" + "---|" * (6 if extra else 5)]
+    for i, r in enumerate(rows):
+        cells = [f"`{r.key}`", f"`{_show(r.default)}`", r.unit or "-", r.rule, r.doc]
+        if extra:
+            cells.append(f"`{_show(extra[i].default)}`")
+        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(out)
+
+
+def _show(v):
+    if isinstance(v, DelayModel):
+        return v.describe()
+    if v is None:
+        return "absent"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _first_line(cls):
+    return (cls.__doc__ or "").strip().splitlines()[0].replace("``", "`")
+
+
+def format_reference():
+    """The key-by-key reference of the scenario format of Section 4, generated from the declarations (Markdown).
+
+    ``validation/scenarios/README.md`` is this text; ``python -m validation.scenario_doc`` rewrites it.
+
+    Returns
+    -------
+    str
+    """
+    parts = [
+        "# The scenario format",
+        "",
+        "Generated from the option declarations in `reference/scenario_sections.py`, `reference/mpc/settings.py` and",
+        "`reference/baseline/settings.py` by `python -m validation.scenario_doc`; `tests/test_scenario.py` fails",
+        "when this file and the code disagree.  Every section may be left out except `[[robots]]`.  A delay model",
+        'is a table `{ kind = "constant", value = .. }`, `{ kind = "uniform", low = .., high = .. }` or',
+        '`{ kind = "trace", values = [..], mode = "cycle" | "hold" }` [s].',
+        "",
+        "Top level: `duration` (default `20`, s, > 0): simulated time.",
+    ]
+    for name, cls in SECTIONS.items():
+        parts += ["", f"## `[{name}]`", "", _first_line(cls), "", _rows_markdown(describe(cls))]
+    parts += ["", "## `[mpc]`", "", "`setting` (`\"corrected\"` or `\"paper\"`) picks the defaults; every other key overrides one.",
+              "For `paper` the horizon defaults to `[controller] horizon`.", "",
+              _rows_markdown(describe(MPCSettings), extra=describe(MPCSettings, base=PAPER))]
+    parts += ["", "## `[baseline]`", "", _first_line(BaselineOptions), "", _rows_markdown(describe(BaselineOptions))]
+    parts += ["", "## `[[robots]]`, `[[obstacles]]`, `[[outages]]`", "",
+              '- `[[robots]]`: `path = { kind = "arc", center = [x, y], radius, start_deg, end_deg, duration }` or',
+              '  `{ kind = "line", start = [x, y], end = [x, y], duration }` [m, deg, s]; optional `start = [x, y, theta_deg]`,',
+              "  the pose of the wheel-axis centre (default: the offset point on the desired point, facing along the path).",
+              "- `[[obstacles]]`: `rect = [xmin, ymin, xmax, ymax]` [m].",
+              "- `[[outages]]`: `robot` (0-based), `start`, `end` [s]: the robot's link is down in `[start, end)` (Eq. (11)).",
+              ""]
+    return "\n".join(parts)
 
 
 def is_current(path=README):
