@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .network import DelayModel, delay_model_from_table
+from .delays import DelayModel, delay_model_from_table
 from .options import option
 
 __all__ = ["ControllerParams", "FixedGains", "NetworkParams", "RobotParams", "PlannerParams", "PlantParams",

@@ -183,7 +183,7 @@ def test_saturation_fraction_is_time_weighted_over_robots():
 
 
 def test_recording_plant_ratio_is_the_unsaturated_rim_speed_over_the_top_speed():
-    from reference.physics import KheperaParams
+    from reference.khepera import KheperaParams
 
     p = KheperaParams()
     rec = measures.RecordingPlant(KinematicPlant(2))

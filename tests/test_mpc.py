@@ -38,7 +38,7 @@ from reference.mpc import (
     resolve_settings,
 )
 from reference.mpc.problem import _thin
-from reference.network import DelayModel
+from reference.delays import DelayModel
 from reference.scenario import load_scenario, scenario_from_dict
 
 PAPER_TOML = "validation/scenarios/paper.toml"

@@ -1,4 +1,4 @@
-"""Tests of reference.network: the delay channel and the constant-delay buffer of Fig. 2 (Section 2).
+"""Tests of reference.delays and reference.network: the delay channel and the constant-delay buffer of Fig. 2 (Section 2).
 
 Expected values are derived independently from the delay sequences (which
 packet is due when, which is late, which sample is the newest to have
@@ -7,6 +7,7 @@ determinism for a seed, delays unchanged by loss and outages.
 """
 
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -14,7 +15,8 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from reference.exceptions import NonFiniteError, ParameterError
-from reference.network import DelayModel, Network
+from reference.delays import DelayModel, delay_model_from_table
+from reference.network import Network
 
 DELTA = 0.01  # controller sampling interval [s] (Section 4: 10 ms ticks, this project's choice)
 
@@ -67,6 +69,36 @@ def test_delay_model_samples():
 def test_bad_delay_models_raise_naming_the_field(make, match):
     with pytest.raises((ParameterError, NonFiniteError), match=match):
         make()
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        DelayModel.constant(0.03),
+        DelayModel.uniform(0.005, 0.045),
+        DelayModel.from_trace([0.034, 0.011, 0.02]),
+        DelayModel.from_trace([0.01, 0.04], "hold"),
+    ],
+)
+def test_delay_table_reads_back_what_describe_writes(model):
+    """A scenario's delay table (Fig. 2) parsed by delay_model_from_table is the model that wrote it."""
+    table = tomllib.loads(f"d = {model.describe()}")["d"]
+    assert delay_model_from_table(table, "network.delay_ac") == model
+
+
+@given(st.sampled_from(["constant", "uniform", "trace"]), delays, st.integers(0, 100))
+@example("uniform", [0.0], 0)
+def test_every_sampled_delay_is_within_the_upper_bound(kind, values, start):
+    """No draw exceeds ``upper_bound`` (a valid tau_ca_bar, Section 2); a constant or a trace attains it."""
+    model = {
+        "constant": lambda: DelayModel.constant(values[0]),
+        "uniform": lambda: DelayModel.uniform(min(values), max(values)),
+        "trace": lambda: DelayModel.from_trace(values),
+    }[kind]()
+    draws = model.sample(np.random.default_rng(start), 50, start=start)
+    assert np.all(draws <= model.upper_bound) and np.all(draws >= 0.0)
+    if kind != "uniform":
+        assert model.upper_bound in set(model.sample(None, len(values) + 1, start=0).tolist())
 
 
 # ---------------------------------------------------------------------------

@@ -1,13 +1,16 @@
-"""Tests of the physics plant of Fig. 5 (Section 4): Khepera III robots in MuJoCo.
+"""Tests of the Khepera III robot and its MuJoCo plant of Fig. 5 (Section 4).
 
-The pure functions (differential drive, saturation, scene text) run without
-MuJoCo; the plant tests skip cleanly when ``mujoco`` is not installed.
+The pure functions of :mod:`reference.khepera` (differential drive,
+saturation, scene text) run without MuJoCo; the plant tests of
+:mod:`reference.physics` skip cleanly when ``mujoco`` is not installed.
 """
 
+import ast
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +20,8 @@ from hypothesis.extra.numpy import arrays
 from scipy.integrate import solve_ivp
 
 from reference import NonFiniteError, ParameterError, ShapeError
-from reference.physics import (
+from reference import khepera as k3_module
+from reference.khepera import (
     KheperaParams,
     build_scene_xml,
     unicycle_from_wheel_speeds,
@@ -147,13 +151,13 @@ def _run_python(code):
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
 
 
-def test_module_imports_and_pure_functions_work_without_mujoco():
+def test_modules_import_and_pure_functions_work_without_mujoco():
     code = (
         "import sys; sys.modules['mujoco'] = None\n"
-        "import reference.physics as ph\n"
-        "w = ph.wheel_speeds_from_unicycle([1.0], [0.0])\n"
+        "import reference.khepera as k3, reference.physics as ph\n"
+        "w = k3.wheel_speeds_from_unicycle([1.0], [0.0])\n"
         "assert abs(w.max() - 19.1) < 1e-12\n"
-        "assert 'k3_1' in ph.build_scene_xml(2)\n"
+        "assert 'k3_1' in k3.build_scene_xml(2)\n"
         "try:\n"
         "    ph.MujocoPlant(1)\n"
         "except ImportError as e:\n"
@@ -169,6 +173,22 @@ def test_importing_the_module_does_not_import_mujoco():
     out = _run_python("import sys, reference.physics; print('mujoco' in sys.modules)")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+def test_the_robot_module_never_imports_mujoco():
+    """Building the scene text and converting commands (Section 4) loads no physics engine."""
+    code = (
+        "import sys, reference.khepera as k3\n"
+        "k3.build_scene_xml(3, [[0.0, 0.0, 1.0, 1.0]]); k3.wheel_speeds_from_unicycle([0.1], [0.2])\n"
+        "print('mujoco' in sys.modules)\n"
+    )
+    out = _run_python(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+    tree = ast.parse(Path(k3_module.__file__).read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not {m for m in imported if m.split(".")[0] == "mujoco"}  # not even inside a function
 
 
 # ---------------------------------------------------------------- the MuJoCo plant

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from reference.assemble import run_scenario
-from reference.network import DelayModel
+from reference.delays import DelayModel
 from reference.scenario import load_scenario
 
 PAPER = Path(__file__).resolve().parent.parent / "validation" / "scenarios" / "paper.toml"

@@ -50,7 +50,7 @@ import numpy as np
 from matplotlib.patches import Circle, FancyBboxPatch, Rectangle
 
 from reference.assemble import make_controller, run_scenario
-from reference.physics import KheperaParams
+from reference.khepera import KheperaParams
 from reference.plant import KinematicPlant
 from reference.scenario import load_scenario
 

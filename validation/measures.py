@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from reference.geometry import rect_distance
-from reference.physics import KheperaParams, wheel_speeds_from_unicycle
+from reference.khepera import KheperaParams, wheel_speeds_from_unicycle
 
 from .common import desired_windows, key_metrics
 

@@ -53,7 +53,7 @@ import tomllib
 
 from reference.exceptions import ParameterError
 from reference.mpc.settings import parse_mpc, resolve_settings
-from reference.physics import KheperaParams
+from reference.khepera import KheperaParams
 
 from .common import load_shipped, scenario_path
 

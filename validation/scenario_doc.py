@@ -18,7 +18,7 @@ from pathlib import Path
 
 from reference.baseline.settings import BaselineOptions
 from reference.mpc.settings import PAPER, MPCSettings
-from reference.network import DelayModel
+from reference.delays import DelayModel
 from reference.options import describe
 from reference.scenario_sections import SECTIONS
 
