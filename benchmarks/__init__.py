@@ -1,1 +1,1 @@
-"""Benchmarks of the reference implementation (issue 4); run as ``python -m benchmarks.NAME``."""
+"""Benchmarks of the reference implementation; run as ``python -m benchmarks.NAME``."""

@@ -1,4 +1,4 @@
-"""Benchmark of the closed-loop simulator (issue 3): the 20-s paper scenario, ``fixed`` and ``auxiliary``.
+"""Benchmark of the closed-loop simulator of Section 4: the 20-s paper scenario, ``fixed`` and ``auxiliary``.
 
 ``python -m benchmarks.bench_simulation [--repeats 5] [--cpu N] [--profile] [--json PATH]``
 
@@ -6,8 +6,9 @@ Runs :func:`reference.assemble.run_scenario` on ``validation/scenarios/paper.tom
 (its full 20 s: 2000 controller ticks of 10 ms, 20000 plant steps of 1 ms,
 three robots, two obstacles, uniform delays) ``--repeats`` times per
 controller and prints the median / min / max wall time of a run and the cost
-per plant step (wall time / number of plant steps).  The issue's floor: the
-``fixed`` run takes under 5 s on one core.
+per plant step (wall time / number of plant steps).  The floor: the
+``fixed`` run takes under 5 s on one core, a quarter of the 20 s it
+simulates.
 
 One core: the benchmark holds BLAS to one thread with
 ``threadpoolctl.threadpool_limits(1, "blas")`` (the simulator also does so
@@ -40,7 +41,7 @@ from reference.assemble import run_scenario
 from reference.scenario import load_scenario
 
 SCENARIO = Path(__file__).resolve().parent.parent / "validation" / "scenarios" / "paper.toml"
-FLOOR_S = 5.0  # [s] issue 3: the 20-s paper scenario with `fixed` on one core
+FLOOR_S = 5.0  # [s] the floor: the 20-s paper scenario with `fixed` on one core
 CONTROLLERS = ("fixed", "auxiliary")
 
 

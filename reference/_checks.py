@@ -7,6 +7,8 @@ found.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .exceptions import NonFiniteError, ParameterError, ShapeError, UnstableLambdaError
@@ -46,6 +48,17 @@ def as_array(name, value, shape=None, *, finite=True):
         bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
         raise NonFiniteError(f"{name}: expected finite values, got {bad} NaN/inf entries")
     return arr
+
+
+def finite_float(name, value):
+    """``float(value)``, refusing what is not a finite number (naming ``name``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise NonFiniteError(f"{name}: expected a finite number, got {v}")
+    return v
 
 
 def positive(name, value, unit=""):

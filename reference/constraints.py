@@ -62,7 +62,7 @@ import numpy as np
 
 from ._checks import as_array, nonnegative, positive
 from .exceptions import ShapeError
-from .geometry import _obstacles, pair_indices, signed_rect_distance_rows
+from .geometry import _obstacles, pair_indices, signed_distance_rows
 
 __all__ = [
     "pair_rows",
@@ -128,19 +128,6 @@ def pair_rows(q, pairs, Rc1, ticks=None, S=None):
     return g, np.einsum("ck,ckp->cp", unit, S[ticks, i] - S[ticks, j])
 
 
-def _distance_rows(p, obs, want_grad):
-    """Signed distance of points ``p`` (..., 2) to obstacles ``obs`` (..., 2) or (..., 4), broadcast (Eq. (19))."""
-    if obs.shape[-1] == 4:
-        return signed_rect_distance_rows(p, obs, want_grad)
-    diff = p - obs
-    dist = np.linalg.norm(diff, axis=-1)
-    if not want_grad:
-        return dist
-    with np.errstate(invalid="ignore", divide="ignore"):
-        grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
-    return dist, grad
-
-
 def obstacle_rows(q, obstacles, Rc2, pairs=None, ticks=None, S=None):
     """Obstacle constraint rows ``g = dist(q_i, O_k) - Rc2``, Eqs. (19), (23), and their Jacobian.
 
@@ -171,10 +158,10 @@ def obstacle_rows(q, obstacles, Rc2, pairs=None, ticks=None, S=None):
     """
     want = S is not None
     if pairs is None:
-        out = _distance_rows(q[..., :, None, :], obstacles, want)
+        out = signed_distance_rows(q[..., :, None, :], obstacles, want)
     else:
         i, k = pairs[:, 0], pairs[:, 1]
-        out = _distance_rows(q[..., i, :] if ticks is None else q[ticks, i], obstacles[k], want)
+        out = signed_distance_rows(q[..., i, :] if ticks is None else q[ticks, i], obstacles[k], want)
     if not want:
         return out - Rc2
     d, grad = out

@@ -37,6 +37,7 @@ __all__ = [
     "obstacle_distance",
     "obstacle_distance_gradient",
     "signed_rect_distance_rows",
+    "signed_distance_rows",
 ]
 
 # Outward unit normals of the edges xmin, xmax, ymin, ymax of a rectangle (gradient of the signed distance inside).
@@ -238,18 +239,42 @@ def signed_rect_distance_rows(p, rects, want_grad=False):
     return dist, grad
 
 
+def signed_distance_rows(p, obs, want_grad=False):
+    """Signed distance (and gradient) of points ``p`` (..., 2) to obstacles ``obs``, broadcast (Eqs. (6), (19)).
+
+    Unchecked inputs.  Point obstacles ``obs`` (..., 2): ``||p - q_ok||`` and the unit vector from the obstacle
+    (zero at the obstacle itself); rectangles (..., 4): :func:`signed_rect_distance_rows`.
+
+    Parameters
+    ----------
+    p : ndarray, shape (..., 2)
+        Points [m].
+    obs : ndarray, shape (..., 2) or (..., 4)
+        Point obstacles or rectangles [m], broadcast against ``p``.
+    want_grad : bool
+        Also return the gradient in ``p``.
+
+    Returns
+    -------
+    dist : ndarray
+        Signed distances [m].
+    grad : ndarray, shape ``dist.shape + (2,)``
+        Only with ``want_grad``.
+    """
+    if obs.shape[-1] == 4:
+        return signed_rect_distance_rows(p, obs, want_grad)
+    diff = p - obs
+    dist = np.linalg.norm(diff, axis=-1)
+    if not want_grad:
+        return dist
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
+    return dist, grad
+
+
 def _signed_distance(p, obs, kind, want_grad):
     """Signed distance (and gradient) of points ``p`` (..., M, 2) to obstacles: (..., M, n) [, (..., M, n, 2)]."""
-    p = p[..., :, None, :]  # (..., M, 1, 2)
-    if kind == "points":
-        diff = p - obs  # (..., M, n, 2)
-        dist = np.linalg.norm(diff, axis=-1)
-        if not want_grad:
-            return dist
-        with np.errstate(invalid="ignore", divide="ignore"):
-            grad = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
-        return dist, grad
-    return signed_rect_distance_rows(p, obs, want_grad)  # (..., M, 1, 2) against (n, 4): broadcast to (..., M, n)
+    return signed_distance_rows(p[..., :, None, :], obs, want_grad)  # (..., M, 1, 2) against (n, k): (..., M, n)
 
 
 def obstacle_distance(points, obstacles):

@@ -61,7 +61,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import as_array, nonnegative, positive
-from .delays import DelayModel, _field_float
+from ._checks import finite_float
+from .delays import DelayModel
 from .exceptions import ParameterError
 
 __all__ = ["DownlinkPacket", "Network"]
@@ -143,7 +144,7 @@ class Network:
         self._delay_ca = delay_ca
         self._bound = nonnegative("tau_ca_bar", tau_ca_bar, "s")
         self._delta = positive("delta", delta, "s")
-        p = _field_float("loss", loss)
+        p = finite_float("loss", loss)
         if not 0.0 <= p <= 1.0:
             raise ParameterError(f"loss: expected a probability in [0, 1], got {p}")
         self._loss = p
@@ -160,8 +161,8 @@ class Network:
             except (TypeError, ValueError):
                 raise ParameterError(f"outages[{j}]: expected (robot, start, end), got {w!r}") from None
             robot = self._check_robot(robot, f"outages[{j}].robot")
-            start = _field_float(f"outages[{j}].start", start)
-            end = _field_float(f"outages[{j}].end", end)
+            start = finite_float(f"outages[{j}].start", start)
+            end = finite_float(f"outages[{j}].end", end)
             if end < start:
                 raise ParameterError(f"outages[{j}].end: expected >= start = {start} [s], got {end}")
             if end > start:
@@ -247,7 +248,7 @@ class Network:
             Time [s].
         """
         robot = self._check_robot(robot)
-        t = _field_float("t", t)
+        t = finite_float("t", t)
         return not any(s <= t < e for s, e in self._outages[robot])
 
     # -- uplink ---------------------------------------------------------------
@@ -272,7 +273,7 @@ class Network:
             The arrival time [s], or ``None`` if the packet is dropped or lost.
         """
         robot = self._check_robot(robot)
-        t_s = _field_float("t_sample", t_sample)
+        t_s = finite_float("t_sample", t_sample)
         q = as_array("q", q, (2,))
         m = self._count_up[robot]
         self._count_up[robot] += 1
@@ -312,7 +313,7 @@ class Network:
             True where the sample is newer than the one returned by the
             previous call.
         """
-        t = _field_float("t", t)
+        t = finite_float("t", t)
         if t < self._last_deliver_t:
             raise ParameterError(f"t: expected a non-decreasing controller time >= {self._last_deliver_t} [s], got {t}")
         self._last_deliver_t = t
@@ -358,7 +359,7 @@ class Network:
             The packet record (its ``status`` says what happens to it).
         """
         robot = self._check_robot(robot)
-        t_sent = _field_float("t_sent", t_sent)
+        t_sent = finite_float("t_sent", t_sent)
         if t_sent <= self._last_sent[robot]:
             raise ParameterError(
                 f"t_sent: expected a send time > {self._last_sent[robot]} [s] (strictly increasing per robot), got {t_sent}"
@@ -439,8 +440,8 @@ class Network:
             ``t1``); zero where no packet applies (missing packet, outage).
             Consecutive equal values are merged.
         """
-        t0 = _field_float("t0", t0)
-        t1 = _field_float("t1", t1)
+        t0 = finite_float("t0", t0)
+        t1 = finite_float("t1", t1)
         if not t1 > t0:
             raise ParameterError(f"t1: expected > t0 = {t0} [s], got {t1}")
         result = []
@@ -480,7 +481,7 @@ class Network:
         ndarray, shape (2,)
         """
         robot = self._check_robot(robot)
-        t = _field_float("t", t)
+        t = finite_float("t", t)
         seg = self._segments(robot, t, math.nextafter(t, math.inf))
         for start, end, val in seg:
             if start <= t < end:

@@ -12,7 +12,7 @@ Paths
 velocity); both are held at the start point for ``t < 0`` and at the end point
 (zero velocity) for ``t >= duration``.  Their unit tangent ``T(t)`` is the
 direction of motion (the last one at a held end), the left unit normal is
-``L(t) = rot(+90 deg) T(t)``: the directions along which the planner shifts a
+``nu(t) = rot(+90 deg) T(t)``: the directions along which the planner shifts a
 path around a detected obstacle (:mod:`reference.clearance`).
 
 :data:`PATH_ATTRIBUTES` lists what the planner asks of a path object; any object
@@ -178,7 +178,7 @@ class ArcPath:
         return np.stack([-s * np.sin(phi), s * np.cos(phi)], axis=-1)
 
     def normal(self, t):
-        """Left unit normal ``L(t) = rot(+90 deg) T(t)`` of the path (Section 2 planner).
+        """Left unit normal ``nu(t) = rot(+90 deg) T(t)`` of the path (Section 2 planner).
 
         Parameters
         ----------
@@ -222,7 +222,7 @@ class ArcPath:
 
         Returns
         -------
-        p, v, L, Ldot : ndarray, each of shape ``t.shape + (2,)``
+        p, v, nu, nu_dot : ndarray, each of shape ``t.shape + (2,)``
             As :meth:`position`, :meth:`velocity`, :meth:`normal`, :meth:`normal_rate`.
         """
         t = _time_array(t)
@@ -235,9 +235,9 @@ class ArcPath:
         r = self.radius
         p = np.stack([cx + r * c, cy + r * s], axis=-1)
         v = np.stack([-r * w * s, r * w * c], axis=-1)
-        L = np.stack([-sg * c, -sg * s], axis=-1)
-        Ld = np.stack([sg * w * s, -sg * w * c], axis=-1)
-        return p, v, L, Ld
+        nu = np.stack([-sg * c, -sg * s], axis=-1)
+        nu_dot = np.stack([sg * w * s, -sg * w * c], axis=-1)
+        return p, v, nu, nu_dot
 
     def heading(self, t=0.0):
         """Heading ``atan2(T_y, T_x)`` [rad] of the direction of motion (Eq. (1) ``theta``; Section 2).
@@ -375,7 +375,7 @@ class LinePath:
         return np.stack([np.full(t.shape, ux), np.full(t.shape, uy)], axis=-1)
 
     def normal(self, t):
-        """Left unit normal ``L = rot(+90 deg) T`` (constant; Section 2 planner).
+        """Left unit normal ``nu = rot(+90 deg) T`` (constant; Section 2 planner).
 
         Parameters
         ----------
@@ -407,7 +407,7 @@ class LinePath:
 
         Returns
         -------
-        p, v, L, Ldot : ndarray, each of shape ``t.shape + (2,)``
+        p, v, nu, nu_dot : ndarray, each of shape ``t.shape + (2,)``
         """
         return self.position(t), self.velocity(t), self.normal(t), self.normal_rate(t)
 

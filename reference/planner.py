@@ -26,7 +26,7 @@ distance of Eq. (6), :func:`reference.geometry.rect_distance`), the planner
    ``sigma = +1`` (left) if ``w < 0``; a tie ``|w| <= 1e-12 (1 + |z| + |p(t*)|)``
    (centre on the path, or on its tangent beyond an end point) passes left;
 2. from then on replaces the whole desired path (every ``t``, past and future)
-   by ``p(t) + s(t) n(t)`` with ``n = sigma L`` (``L`` the left unit normal of
+   by ``p(t) + s(t) n(t)`` with ``n = sigma nu`` (``nu`` the left unit normal of
    the path) and ``s(t)`` the minimal ``s >= 0`` with ``dist(p + s n, R) >= c``
    (:func:`reference.clearance.clearance_shift`: zero outside the clearance
    zone ``Z_c(R) = {p : dist(p, R) < c}``, else the exit of the ray ``p + s n``
@@ -353,10 +353,10 @@ class Planner:
         if not order:
             return (np.asarray(path.position(t), dtype=float).reshape(-1, 2),
                     np.asarray(path.velocity(t), dtype=float).reshape(-1, 2))
-        p, v, L, Ld = (np.asarray(a, dtype=float).reshape(-1, 2) for a in path.kinematics(t))
+        p, v, nu, nu_dot = (np.asarray(a, dtype=float).reshape(-1, 2) for a in path.kinematics(t))
         for k in order:
             sg = float(self._side_table[i, k])
-            p, v, _ = _shift_out(p, v, sg * L, sg * Ld, self._obstacles[k], self._clearance)
+            p, v, _ = _shift_out(p, v, sg * nu, sg * nu_dot, self._obstacles[k], self._clearance)
         return p, v
 
     def desired_series(self, times):

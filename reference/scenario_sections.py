@@ -76,9 +76,9 @@ class NetworkParams:
 
     Attributes
     ----------
-    delay_ac : reference.network.DelayModel
+    delay_ac : reference.delays.DelayModel
         Uplink delay ``tau_ac`` [s].
-    delay_ca : reference.network.DelayModel or None
+    delay_ca : reference.delays.DelayModel or None
         Actual downlink delay ``tau_ca`` [s]; ``None``: uniform on ``[0, tau_ca_bar]``.  Packets later than
         ``tau_ca_bar`` are never applied.
     tau_ca_bar : float

@@ -8,7 +8,8 @@ import pytest
 
 casadi = pytest.importorskip("casadi")
 
-from benchmarks.bench_mpc import capture, formation_dict, solve_one  # noqa: E402
+from benchmarks.mpc_capture import capture, formation_dict  # noqa: E402
+from benchmarks.mpc_compare import solve_one  # noqa: E402
 from benchmarks.casadi_mpc import CasadiMPC, compare  # noqa: E402
 from reference.error_dynamics import zoh_discretize  # noqa: E402
 from reference.mpc import MPCProblem, Predictor  # noqa: E402

@@ -302,7 +302,7 @@ def draw(scenario, runs, times, metrics, path, params=KheperaParams()):
     metrics : dict
         The Fig. 5 metrics (caption numbers).
     path : path-like
-    params : reference.physics.KheperaParams
+    params : reference.khepera.KheperaParams
     """
     fig, axes = plt.subplots(2, 3, figsize=(16, 10.6))
     axes = axes.ravel()

@@ -61,7 +61,7 @@ class RecordingPlant:
     Parameters
     ----------
     plant : Plant
-    params : reference.physics.KheperaParams
+    params : reference.khepera.KheperaParams
         The robot whose wheel limits define saturation.
     """
 
@@ -255,7 +255,7 @@ def run_metrics(res, rec, scenario, params=KheperaParams()):
     rec : dict
         :meth:`RecordingPlant.arrays` of the same run.
     scenario : reference.scenario.Scenario
-    params : reference.physics.KheperaParams
+    params : reference.khepera.KheperaParams
 
     Returns
     -------

@@ -4,7 +4,7 @@ Section 4 of the paper re-runs the Figs. 3-4 scenario with three Khepera III
 robots in Webots (Fig. 5).  The paper's scenario cannot be driven by a
 Khepera III: its outer robot needs ``6 pi / 18 = 1.05`` m/s on its arc and the
 planner's detours up to about 2.5 m/s, while the Khepera III tops out at
-``r w_max = 0.405`` m/s (:class:`reference.physics.KheperaParams`).  The paper
+``r w_max = 0.405`` m/s (:class:`reference.khepera.KheperaParams`).  The paper
 does not say how it ran Fig. 5.  :mod:`validation.fig5` runs the paper
 scenario (``validation/scenarios/paper.toml``) scaled by
 :func:`scale_scenario_dict` as ``validation/scenarios/fig5.toml``:
