@@ -62,7 +62,7 @@ import numpy as np
 
 from ._checks import as_array, nonnegative, positive
 from .exceptions import ShapeError
-from .geometry import _obstacles, pair_indices, signed_distance_rows
+from .geometry import _obstacles, pair_distances, pair_indices, signed_distance_rows
 
 __all__ = [
     "pair_rows",
@@ -419,9 +419,7 @@ def pair_gamma_terms(qd, Rc1):
     """
     qd = _desired(qd)
     Rc1 = positive("Rc1", Rc1, "m")
-    pairs = pair_indices(qd.shape[1])
-    dist = np.linalg.norm(qd[:, pairs[:, 0]] - qd[:, pairs[:, 1]], axis=-1)
-    return (dist - Rc1) / 2.0
+    return (pair_distances(qd) - Rc1) / 2.0
 
 
 def obstacle_gamma_terms(qd, obstacles, Rc2):

@@ -183,8 +183,8 @@ def auxiliary_input(e, qd_dot, lam):
     """
     ec, flat = _errors("e", e)
     n = ec.shape[0]
-    qdd, _ = _errors("qd_dot", qd_dot, n)
-    u = _auxiliary(lambda_vector(lam, n), ec, qdd)
+    qd_dot, _ = _errors("qd_dot", qd_dot, n)
+    u = _auxiliary(lambda_vector(lam, n), ec, qd_dot)
     return u.reshape(-1) if flat else u
 
 

@@ -38,5 +38,5 @@ class ScenarioError(ReferenceError_):
     """A scenario file or scenario dictionary is invalid (names the key)."""
 
 
-class SolverError(RuntimeError):
+class SolverError(ReferenceError_, RuntimeError):
     """A numerical solver failed or returned an answer that failed its re-check."""

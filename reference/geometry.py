@@ -32,6 +32,7 @@ from .exceptions import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
     "pair_indices",
+    "pair_distances",
     "rect_distance",
     "nearest_point",
     "obstacle_distance",
@@ -73,6 +74,25 @@ def pair_indices(n):
 # ---------------------------------------------------------------------------
 # Input checks of points and obstacles
 # ---------------------------------------------------------------------------
+
+
+def pair_distances(q):
+    """Distances ``||q_i - q_j||`` of every pair ``i < j`` of robots, the distance of Eq. (5).
+
+    Pairs in the order of :func:`pair_indices`.  Unchecked input (a hot path of the metrics and the MPC).
+
+    Parameters
+    ----------
+    q : ndarray, shape (..., N, 2)
+        Positions [m] (offset points, or desired points).
+
+    Returns
+    -------
+    ndarray, shape (..., N (N - 1) / 2)
+        Distances [m].
+    """
+    ii, jj = np.triu_indices(q.shape[-2], 1)
+    return np.linalg.norm(q[..., ii, :] - q[..., jj, :], axis=-1)
 
 def _check_points(name, points):
     """Checked finite points of shape ``(..., 2)`` [m] (the entries of :func:`rect_distance`, :func:`nearest_point`)."""

@@ -381,12 +381,12 @@ class Planner:
         t = as_array("times", times, (None,))
         T, N = t.shape[0], self.n_robots
         qd = np.empty((T, N, 2))
-        qdd = np.empty((T, N, 2))
+        qd_dot = np.empty((T, N, 2))
         for i in range(N):
             p, v = self._robot_desired(i, t)
             qd[:, i, :] = p
-            qdd[:, i, :] = v
-        return qd, qdd
+            qd_dot[:, i, :] = v
+        return qd, qd_dot
 
     def desired(self, t):
         """Corrected desired positions and velocities of all robots at one time (Eq. (8), Section 2).
@@ -402,8 +402,8 @@ class Planner:
         qd_dot : ndarray, shape (N, 2)
         """
         t = as_array("t", t, ())
-        qd, qdd = self.desired_series(t.reshape(1))
-        return qd[0], qdd[0]
+        qd, qd_dot = self.desired_series(t.reshape(1))
+        return qd[0], qd_dot[0]
 
     def initial_headings(self):
         """Heading ``theta_i`` [rad] of each original path's direction of motion at ``t = 0`` (Eq. (1), Section 2).

@@ -49,8 +49,8 @@ class ControllerParams:
                         doc="Lambda = lambda I; < 0 keeps a robot on its path alone (Eq. (11); Section 4: -10)")
     horizon: float = option(0.1, unit="s", lo=0.0, lo_open=True, doc="prediction horizon T_p (Section 4: 0.1)")
     q_weight: float = option(1.0, lo=0.0, lo_open=True, doc="Q = q_weight I of Eq. (21) (Section 4: 1)")
-    rc1: float = option(0.9, unit="m", lo=0.0, doc="robot-robot radius R_c1 of Eq. (5) (Section 4: 0.9)")
-    rc2: float = option(0.75, unit="m", lo=0.0, doc="robot-obstacle radius R_c2 of Eq. (6) (Section 4: 0.75)")
+    rc1: float = option(0.9, unit="m", lo=0.0, lo_open=True, doc="robot-robot radius R_c1 of Eq. (5) (Section 4: 0.9)")
+    rc2: float = option(0.75, unit="m", lo=0.0, lo_open=True, doc="robot-obstacle radius R_c2 of Eq. (6) (Section 4: 0.75)")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,8 @@ from threadpoolctl import threadpool_limits
 
 from . import kinematics
 from .control_law import OnboardLaw
-from .geometry import rect_distance
+from .geometry import pair_distances, pair_indices, rect_distance
+from .exceptions import ParameterError
 from .interfaces import TIME_SLACK, ControlContext, Observation
 
 __all__ = ["World", "SimResult", "simulate"]
@@ -145,14 +146,11 @@ class SimResult:
 
         Pairs are ``(i, j)``, ``i < j``, in lexicographic order (see :meth:`pairs`).
         """
-        n = self.q_fine.shape[1]
-        ii, jj = np.triu_indices(n, 1)
-        return np.linalg.norm(self.q_fine[:, ii] - self.q_fine[:, jj], axis=-1)
+        return pair_distances(self.q_fine)
 
     def pairs(self):
         """The pair order ``[(i, j), ...]`` with ``i < j`` used by :meth:`pair_distances` (Eq. (5))."""
-        n = self.q_fine.shape[1]
-        return list(zip(*np.triu_indices(n, 1)))
+        return [tuple(int(x) for x in p) for p in pair_indices(self.q_fine.shape[1])]
 
     def obstacle_distances(self):
         """Distance of every offset point to its nearest rectangle at every plant step, (F, N) [m] (Eq. (6)).
@@ -319,11 +317,11 @@ def _plant_interval(world, law, d, t, bounds, uc_s, rec, out, u_c):
     """Step 5 of a tick: Eqs. (7), (8), (3), (1) on every plant step of ``[t, t + delta)``."""
     plant = world.plant
     starts = bounds[:-1]
-    qd_s, qdd_s = world.planner.desired_series(starts)
+    qd_s, qd_dot_s = world.planner.desired_series(starts)
     for j, t0 in enumerate(starts):
         poses = plant.poses
         qj = kinematics.offset_point(poses, d)  # Eq. (2)
-        u_tot, u_a = law.total(uc_s[j], qj - qd_s[j], qdd_s[j])  # Eqs. (7)-(8)
+        u_tot, u_a = law.total(uc_s[j], qj - qd_s[j], qd_dot_s[j])  # Eqs. (7)-(8)
         v, w = kinematics.input_transform(poses[:, 2], u_tot, d)  # Eq. (3)
         if j == 0:
             rec.record_tick(t=t, poses=poses, q=qj, qd=qd_s[0], u_c=u_c, u_c_applied=uc_s[0].copy(), u_a=u_a,
@@ -358,6 +356,17 @@ def simulate(scenario, controller, world, *, duration=None, progress=False):
         return _simulate(scenario, controller, world, duration=duration, progress=progress)
 
 
+def _duration(value):
+    """A run length override [s]: a finite number > 0."""
+    try:
+        d = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"duration: expected a number of seconds > 0, got {value!r}") from None
+    if not (math.isfinite(d) and d > 0):
+        raise ParameterError(f"duration: expected a number of seconds > 0, got {value!r}")
+    return d
+
+
 def _simulate(scenario, controller, world, *, duration, progress):
     wall0 = time.perf_counter()
     ctrl = scenario.controller
@@ -367,7 +376,7 @@ def _simulate(scenario, controller, world, *, duration, progress):
     net = scenario.network
     controller.reset(ControlContext(scenario, n, delta, law.lam.copy(), net.tau_ca_bar, net.delay_ac.upper_bound,
                                     world.planner))
-    ticks = int(round((scenario.duration if duration is None else float(duration)) / delta))
+    ticks = int(round((scenario.duration if duration is None else _duration(duration)) / delta))
     rec, events, aborted = _Recorder(), [], None
     bar = _Progress(ticks, progress)
     n_sub = max(1, int(math.ceil(delta / min(world.plant.max_step, _MAX_PLANT_STEP) - 1e-9)))

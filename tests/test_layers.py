@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# Layer of each module (prefix match on the dotted name, longest prefix wins); README.md draws the picture.
+# Layer of each module (exact name; a package in PACKAGES covers its submodules); README.md draws the picture.
 LAYERS = {
     "reference": 0,  # the package's __init__: the exceptions only
     "reference.exceptions": 0,
@@ -40,6 +40,8 @@ LAYERS = {
     "reference.basic": 3,
     "reference.mpc": 3,
     "reference.baseline": 3,
+    "reference.cbf": 3,
+    "reference.estimation": 3,
     "reference.scenario": 4,
     "reference.scenario_sections": 4,
     "reference.simulation": 4,
@@ -47,7 +49,15 @@ LAYERS = {
     "validation": 6,
     "benchmarks": 6,
 }
+PACKAGES = ("reference.mpc", "reference.baseline", "reference.cbf", "validation", "benchmarks")
 EQUATION_MODULES = ("kinematics", "geometry", "control_law", "error_dynamics", "conditions", "constraints")
+# The concrete controllers and plants: inside reference/ only assemble may import them (a package's own
+# modules and its settings module excepted: the scenario parses [mpc] / [baseline] / [cbf] through those).
+CONCRETE = ("reference.basic", "reference.mpc", "reference.baseline", "reference.cbf", "reference.plant",
+            "reference.physics")
+# What the simulator may import: the contracts, the equations it runs, nothing that is a controller or a plant.
+SIMULATOR_IMPORTS = {"reference", "reference.kinematics", "reference.control_law", "reference.geometry", "reference.exceptions",
+                     "reference.interfaces"}
 
 
 def _module_name(path):
@@ -64,8 +74,8 @@ def _sources():
             yield _module_name(path), path
 
 
-def _imports(name, path):
-    """Dotted names of the project modules ``name`` imports (with every package on their path)."""
+def _direct_imports(name, path):
+    """Dotted names of the project modules that ``name``'s import statements name."""
     tree = ast.parse(path.read_text(), filename=str(path))
     is_pkg = path.name == "__init__.py"
     out = set()
@@ -82,14 +92,18 @@ def _imports(name, path):
             else:
                 mod = node.module or ""
             targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
-        for t in targets:
-            if t.split(".")[0] not in ("reference", "validation", "benchmarks"):
-                continue
-            parts = t.split(".")
-            for k in range(1, len(parts) + 1):
-                out.add(".".join(parts[:k]))
+        out.update(t for t in targets if t.split(".")[0] in ("reference", "validation", "benchmarks"))
     known = {m for m, _ in _sources()}
     return {m for m in out if m in known and m != name}
+
+
+def _imports(name, path):
+    """:func:`_direct_imports` with every package on their path (importing ``a.b.c`` runs ``a`` and ``a.b``)."""
+    out = set()
+    for t in _direct_imports(name, path):
+        parts = t.split(".")
+        out.update(".".join(parts[:k]) for k in range(1, len(parts) + 1))
+    return {m for m in out if m != name}
 
 
 def _graph():
@@ -97,9 +111,19 @@ def _graph():
 
 
 def _layer(name):
-    best = max((p for p in LAYERS if name == p or name.startswith(p + ".")), key=len, default=None)
-    assert best is not None, f"{name}: expected a layer in tests/test_layers.py LAYERS, found none"
-    return LAYERS[best]
+    if name in LAYERS:
+        return LAYERS[name]
+    pkg = max((p for p in PACKAGES if name.startswith(p + ".")), key=len, default=None)
+    assert pkg is not None, f"{name}: expected a layer in tests/test_layers.py LAYERS, found none"
+    return LAYERS[pkg]
+
+
+def _names_a_concrete_one(name, target):
+    """Whether importing ``target`` from ``name`` names a concrete controller or plant."""
+    owner = next((c for c in CONCRETE if target == c or target.startswith(c + ".")), None)
+    if owner is None or name == owner or name.startswith(owner + "."):
+        return False
+    return not target.endswith(".settings")
 
 
 def _cycles(graph):
@@ -176,13 +200,18 @@ def test_equation_modules_never_import_the_simulator_or_a_controller(module):
     assert deps <= allowed, sorted(deps - allowed)
 
 
-def test_only_assemble_names_every_controller_and_plant():
-    graph = _graph()
-    concrete = {"reference.mpc", "reference.baseline", "reference.basic", "reference.physics", "reference.plant"}
-    for name, deps in graph.items():
-        if name.startswith("reference") and name != "reference.assemble":
-            assert not (concrete <= deps), name
-    assert not (deps := graph["reference.simulation"]) & concrete, sorted(deps & concrete)
+def test_only_assemble_names_a_concrete_controller_or_plant():
+    bad = []
+    for name, path in _sources():
+        if not name.startswith("reference") or name == "reference.assemble":
+            continue
+        bad += [f"{name} imports {t}" for t in _direct_imports(name, path) if _names_a_concrete_one(name, t)]
+    assert bad == []
+
+
+def test_the_simulator_imports_only_the_contracts_and_the_equations_it_runs():
+    deps = _graph()["reference.simulation"]
+    assert deps <= SIMULATOR_IMPORTS, sorted(deps - SIMULATOR_IMPORTS)
 
 
 def test_the_figure_driver_is_imported_by_no_figure():
@@ -191,7 +220,13 @@ def test_the_figure_driver_is_imported_by_no_figure():
             assert "validation.figures" not in deps, name
 
 
-def test_the_checker_sees_a_planted_cycle_and_an_upward_import():
-    """The checks above can fail: a two-module cycle and an upward edge are found."""
+def test_the_checker_sees_a_planted_cycle_an_upward_import_and_a_concrete_controller():
+    """The checks above can fail: a two-module cycle, an upward edge, an unlisted module and a controller import."""
     assert _cycles({"a": {"b"}, "b": {"a"}, "c": set()}) == [["a", "b"]]
     assert _layer("reference.simulation") > _layer("reference.constraints")
+    with pytest.raises(AssertionError, match="expected a layer"):
+        _layer("reference.unlisted_module")
+    assert _names_a_concrete_one("reference.simulation", "reference.mpc")
+    assert _names_a_concrete_one("reference.scenario", "reference.physics")
+    assert not _names_a_concrete_one("reference.scenario", "reference.mpc.settings")
+    assert not _names_a_concrete_one("reference.mpc.controller", "reference.mpc.problem")

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 # Keys whose values are measured wall-clock times (they differ between any two runs).
-TIMING_KEYS = ("solve_time", "wall_time", "seconds", "elapsed", "time_s", "timing", "per_tick_ms", "runtime")
+TIMING_KEYS = ("solve_time", "wall", "seconds", "elapsed", "time_s", "timing", "per_tick_ms", "runtime")
 
 
 def _is_timing(key):

@@ -46,7 +46,9 @@ from scipy.optimize import minimize
 
 from ..conditions import max_delay, max_sampling_interval, mu_lower_bound
 from ..constraints import gamma_bound
+from ..control_law import central_input_matrix
 from ..error_dynamics import zoh_discretize
+from ..geometry import pair_distances, pair_indices
 from ..exceptions import ConditionError, ParameterError, SolverError
 from ..interfaces import ControlOutput
 from .predictor import Predictor, loop_delay_bound
@@ -225,7 +227,9 @@ class MPCController:
         x, status, info = self._solve(prob, x0, np.zeros_like(x0), t0, gamma)
         theta = prob.scale * x
         K0 = prob.pred.gains(theta)[prob.pred.bt[0]]
-        u = K0 @ E_hist[mm - ages, np.arange(n)]  # u_c = K e(t - tau) from the measured (delayed) errors, Eq. (8)
+        # u_c = K e(t - tau) from each robot's own newest sample (Eq. (8)); the prediction instead delays every robot
+        # by the largest age mm, which is the same on a network whose samples all have one age (paper_notes.md, sec. 6)
+        u = central_input_matrix(E_hist[mm - ages, np.arange(n)], K0)
         self._record_sent(k, u, obs)
         self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
         info.update(gamma=float(gamma), n_params=int(len(keys)), m_meas=mm, cost=float(prob.objective_value(x)),
@@ -278,8 +282,8 @@ class MPCController:
     def _pairs_to_couple(self, qd):
         """Pairs whose desired distance comes below ``Rc1 + couple`` within the horizon (Eq. (24))."""
         lim = self.rc1 + self.settings.couple
-        return [(i, j) for i in range(self.n) for j in range(i + 1, self.n)
-                if np.linalg.norm(qd[:, i] - qd[:, j], axis=-1).min() < lim]
+        closest = pair_distances(qd).min(axis=0)
+        return [(int(i), int(j)) for (i, j), d in zip(pair_indices(self.n), closest) if d < lim]
 
     def _decision_variables(self, blocks, couple):
         """``(block, i, j)`` of each gain entry of Eq. (14) and its absolute key (for the shifted plan)."""
@@ -479,8 +483,9 @@ def _check_conditions(scenario, st):
     tmax = max_delay(lam, ctrl.delta)
     if not (tau < tmax):
         raise ConditionError(
-            f"network delays: Eq. (29) can be met only for tau < {tmax:.6g} s at delta = {ctrl.delta} s, "
-            f"got tau = ceil(tau_ac_bar / delta) delta + tau_ca_bar = {tau:.6g} s"
+            f"network.delay_ac, network.tau_ca_bar: Eq. (29) can be met only for a loop delay tau < {tmax:.6g} s at "
+            f"delta = {ctrl.delta} s, got tau = ceil(tau_ac_bar / delta) delta + tau_ca_bar = {tau:.6g} s "
+            f"(tau_ac_bar = {net.delay_ac.upper_bound:g} s, tau_ca_bar = {net.tau_ca_bar:g} s)"
         )
     if st.horizon < ctrl.delta:
         raise ParameterError(f"mpc.horizon: expected >= delta = {ctrl.delta} s, got {st.horizon} s")
