@@ -21,6 +21,8 @@ import numpy as np
 from matplotlib.animation import PillowWriter
 from matplotlib.patches import Circle
 
+from reference.geometry import pair_distances
+
 from . import plotting
 from .common import cli_parser, label, paper_scenario, quick_duration, run
 from .io import write_json
@@ -100,8 +102,7 @@ def main(out_dir="figures", quick=False, panels=PANELS):
     arts = [_panel(ax, r, name) for ax, (name, r) in zip(axes[0], runs)]
     pds = []
     for _, r in runs:
-        ii, jj = np.triu_indices(r.q.shape[1], 1)
-        pds.append(np.linalg.norm(r.q[:, ii] - r.q[:, jj], axis=-1))
+        pds.append(pair_distances(r.q))
     fig.suptitle(f"Paper scenario: discs of radius Rc1/2 = {sc.controller.rc1 / 2:g} m touch when two robots are "
                  f"Rc1 = {sc.controller.rc1} m apart; x = desired points", fontsize=9)
     fig.tight_layout()

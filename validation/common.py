@@ -22,6 +22,7 @@ import sys
 import numpy as np
 
 from reference.assemble import run_scenario
+from reference.geometry import pair_distances, pair_indices
 from reference.scenario import load_scenario
 
 SCENARIO_FILE = "paper.toml"  # validation/scenarios/paper.toml: the Figs. 3-4 situation (Section 4)
@@ -212,12 +213,9 @@ def desired_windows(t, qd, rc1):
     list of dict
         ``pair`` ``(i, j)`` with ``i < j``, and the keys of :func:`below_windows`; sorted by start.
     """
-    n = qd.shape[1]
     out = []
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = np.linalg.norm(qd[:, i] - qd[:, j], axis=-1)
-            out += [dict(pair=(i, j), **w) for w in below_windows(t, d, rc1)]
+    for (i, j), d in zip(pair_indices(qd.shape[1]), pair_distances(qd).T):
+        out += [dict(pair=(int(i), int(j)), **w) for w in below_windows(t, d, rc1)]
     return sorted(out, key=lambda w: w["start"])
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from reference.assemble import build_paths, build_planner, initial_poses
-from reference.geometry import rect_distance
+from reference.geometry import pair_distances, pair_indices, rect_distance
 from reference.kinematics import offset_point
 
 from . import plotting
@@ -104,11 +104,9 @@ def compute(scenario, duration=None):
     pr = planner_run(scenario, duration)
     rc1 = scenario.controller.rc1
     n = scenario.n_robots
-    pair_min, pair_min_final = {}, {}
-    for i in range(n):
-        for j in range(i + 1, n):
-            pair_min[f"{i}-{j}"] = float(np.linalg.norm(pr.qd[:, i] - pr.qd[:, j], axis=-1).min())
-            pair_min_final[f"{i}-{j}"] = float(np.linalg.norm(pr.qd_final[:, i] - pr.qd_final[:, j], axis=-1).min())
+    names = [f"{i}-{j}" for i, j in pair_indices(n)]
+    pair_min = dict(zip(names, map(float, pair_distances(pr.qd).min(axis=0))))
+    pair_min_final = dict(zip(names, map(float, pair_distances(pr.qd_final).min(axis=0))))
     orig = np.stack([np.asarray(p.position(pr.t)) for p in build_paths(scenario)], axis=1)
     obst = scenario.obstacles
 

@@ -50,6 +50,7 @@ import numpy as np
 from matplotlib.patches import Circle, FancyBboxPatch, Rectangle
 
 from reference.assemble import make_controller, run_scenario
+from reference.geometry import pair_distances, pair_indices
 from reference.khepera import KheperaParams
 from reference.plant import KinematicPlant
 from reference.scenario import load_scenario
@@ -267,12 +268,12 @@ def _draw_snapshot(ax, scenario, runs, window, panel, time_scale, params):
                 label="desired point" if i == 0 else None)
     j = int(np.clip(np.searchsorted(rec_mj["t"], t - 1e-9), 0, len(rec_mj["t"]) - 1))
     _draw_robots(ax, rec_mj["poses"][j], res_mj.q[k], rc1, params, labels=True)
-    d = np.linalg.norm(res_mj.q[k][:, None] - res_mj.q[k][None], axis=-1)
-    iu = np.triu_indices(n, 1)
-    pm = int(np.argmin(d[iu]))
+    d = pair_distances(res_mj.q[k])
+    pairs = pair_indices(n)
+    pm = int(np.argmin(d))
     dev = float(np.linalg.norm(res_mj.q[k] - res_kin.q[kk], axis=-1).max())
     ax.set_title(f"({chr(98 + panel)}) t = {t:.2f} s (paper time {t / time_scale:.2f} s)\nclosest pair "
-                 f"{iu[0][pm]}-{iu[1][pm]}: {d[iu][pm]:.3f} m (Rc1 {rc1:g} m); MuJoCo-kinematic {dev:.3f} m", fontsize=8.5)
+                 f"{pairs[pm, 0]}-{pairs[pm, 1]}: {d[pm]:.3f} m (Rc1 {rc1:g} m); MuJoCo-kinematic {dev:.3f} m", fontsize=8.5)
     plotting.equal_axes(ax)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.geometry import rect_distance
+from reference.geometry import pair_distances, pair_indices, rect_distance
 from reference.khepera import KheperaParams, wheel_speeds_from_unicycle
 
 from .common import desired_windows, key_metrics
@@ -354,9 +354,11 @@ def conflict_windows(res, rc1):
         ``d_min`` [m]; sorted by start.
     """
     out = []
+    pd = pair_distances(res.q)
+    column = {tuple(int(x) for x in p): c for c, p in enumerate(pair_indices(res.q.shape[1]))}
     for w in desired_windows(res.t, res.qd, rc1):
         i, j = w["pair"]
-        d = np.linalg.norm(res.q[:, i] - res.q[:, j], axis=-1)
+        d = pd[:, column[(i, j)]]
         m = (res.t >= w["start"]) & (res.t <= w["end"] + 1.0)
         k = int(np.flatnonzero(m)[np.argmin(d[m])])
         out.append({"pair": [i, j], "start": w["start"], "end": w["end"], "desired_min": w["d_min"],
