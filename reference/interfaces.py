@@ -1,8 +1,7 @@
 """The contracts of the closed loop of Fig. 2: what a controller and a plant receive and return.
 
 This module is the ground layer of the package: it imports nothing from
-:mod:`reference` but the exceptions, and every controller, plant and the
-simulator import it.  A controller is any object with ``name``,
+:mod:`reference`, and every controller, plant and the simulator import it.  A controller is any object with ``name``,
 ``reset(context)`` and ``step(observation) -> ControlOutput``; a plant is any
 object with ``max_step``, ``reset(poses)``, ``step(v, omega, dt)`` and
 ``poses`` (Section 2, Eqs. (1)-(3)).
@@ -96,7 +95,7 @@ class ControlOutput:
     K : ndarray, shape (N, N)
         Gain matrix of Eq. (14) behind ``u`` [1/s].
     status : str
-        ``"fixed"``, ``"solved"``, ``"gamma<=0"``, ... (counted in the metrics).
+        ``"fixed"``, ``"solved"``, ``"solved:gamma<=0"``, ... (counted in the metrics).
     solve_time : float
         Wall time spent solving [s] (0 for controllers that solve nothing).
     info : dict

@@ -171,7 +171,7 @@ def test_late_packets_are_never_applied_and_are_counted():
 
 
 # ---------------------------------------------------------------------------
-# uplink and the total delay tau = tau_ac + taubar_ca
+# uplink and the total delay tau = tau_ac + tau_ca_bar
 # ---------------------------------------------------------------------------
 
 @given(delays)
@@ -228,7 +228,7 @@ def test_applied_delay_equals_sample_age_plus_bound(trace, bound):
         b = t + bound
         u_now = tuple(net.applied_input(0, b))
         assert u_now == (1.0 + ts, 0.0)
-        # measured from the time stamp, the input is applied after tau_ac(t) + taubar_ca = tau
+        # measured from the time stamp, the input is applied after tau_ac(t) + tau_ca_bar = tau
         assert b - (u_now[0] - 1.0) == pytest.approx((t - ts) + bound, abs=1e-12)
         if (1.0 + ts, 0.0) != prev:
             assert tuple(net.applied_input(0, math.nextafter(b, -math.inf))) != u_now  # not applied before b

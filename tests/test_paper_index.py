@@ -18,7 +18,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 NOTES = ROOT / "paper_notes.md"
 N_EQUATIONS = 29  # the paper's numbered equations (1)-(29); the appendix's (A.x) are listed where used
-CLAIMS = ("Lemma 1", "Theorem 1", "Remark 1")
+CLAIMS = ("Lemma 1", "Theorem 1", "Remark 1", "Remark 2", "Remark 3")
 
 CODE = re.compile(r"`([a-z_]+(?:\.[A-Za-z_][A-Za-z0-9_]*)+)`")
 TEST = re.compile(r"`(tests/test_[a-z0-9_]+\.py)::([A-Za-z0-9_]+)`")

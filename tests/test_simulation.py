@@ -7,7 +7,7 @@ Claims, strongest first:
   the error decays at ``lambda`` (Eq. (11)); with constant delays the loop is
   exactly the discrete model of Remark 1 (``error_dynamics.predict``) once its
   coefficients are those of the 1-kHz plant, and within a derived distance of
-  the exact one; the buffer applies the input sent ``ceil(taubar_ca / delta)``
+  the exact one; the buffer applies the input sent ``ceil(tau_ca_bar / delta)``
   ticks earlier (Fig. 2);
 * invariances -- translation, robot order, zero gains = auxiliary controller;
 * bookkeeping -- metrics over every plant step, results kept when a run stops.
@@ -45,10 +45,10 @@ from reference.scenario import permute_scenario, scenario_from_dict, translate_s
 from reference.assemble import run_scenario
 from reference.basic import FixedController
 
-H = 1e-3  # plant step [s]: the 1-ms bound, default [plant] step
+H = 1e-3  # plant step [s]: the simulator's longest step, default [plant] step
 LAM = -10.0  # lambda [1/s], Section 4
 D = 0.1  # offset d [m], default [robot] d
-DELTA = 0.01  # controller sampling [s], default [controller] sampling (paper silent)
+DELTA = 0.01  # controller sampling [s], default [controller] delta (paper silent)
 
 
 # ----------------------------------------------------------------------------- scenario helpers
@@ -395,8 +395,8 @@ def test_translating_the_scenario_translates_the_results():
 def test_permuting_the_robots_permutes_the_results(delays):
     # reference.network draws per (stream, robot index): a permuted robot gets another robot's draws.
     # Constant delays make the draws irrelevant.  So do the paper's uniform ones: every tau_ac in
-    # (0.02, 0.03] s lands the newest sample exactly 3 ticks old, and every tau_ca <= taubar_ca is
-    # applied at t_sent + taubar_ca -- the loop sees the same thing whatever the draw.  (A range that
+    # (0.02, 0.03] s lands the newest sample exactly 3 ticks old, and every tau_ca <= tau_ca_bar is
+    # applied at t_sent + tau_ca_bar -- the loop sees the same thing whatever the draw.  (A range that
     # straddles a tick, or loss > 0, keeps the invariance only in distribution.)
     if delays == "constant":
         net = {"delay_ac": const(0.02), "delay_ca": const(0.01), "tau_ca_bar": 0.025}
