@@ -17,7 +17,8 @@ __all__ = ["ControllerParams", "FixedGains", "NetworkParams", "RobotParams", "Pl
            "SECTIONS", "RENAMED"]
 
 #: Keys renamed to the paper's symbols: the old spelling gets an error that says the new one.
-RENAMED = {"controller.sampling": "delta", "network.delay_ca_bound": "tau_ca_bar"}
+RENAMED = {"controller.sampling": "controller.delta", "network.delay_ca_bound": "network.tau_ca_bar",
+           "controller.horizon": "mpc.horizon"}
 
 
 
@@ -36,8 +37,6 @@ class ControllerParams:
         Sampling interval [s]; the paper never states it (``paper_notes.md``).
     lam : float
         ``Lambda = lam * I`` [1/s], ``< 0`` (file key ``lambda``).
-    horizon : float
-        Prediction horizon ``T_p`` [s].
     q_weight : float
         ``Q = q_weight * I`` of Eq. (21).
     rc1, rc2 : float
@@ -47,7 +46,6 @@ class ControllerParams:
     delta: float = option(0.01, unit="s", lo=0.0, lo_open=True, doc="sampling interval delta (paper silent; our choice)")
     lam: float = option(-10.0, unit="1/s", hi=0.0, hi_open=True, key="lambda",
                         doc="Lambda = lambda I; < 0 keeps a robot on its path alone (Eq. (11); Section 4: -10)")
-    horizon: float = option(0.1, unit="s", lo=0.0, lo_open=True, doc="prediction horizon T_p (Section 4: 0.1)")
     q_weight: float = option(1.0, lo=0.0, lo_open=True, doc="Q = q_weight I of Eq. (21) (Section 4: 1)")
     rc1: float = option(0.9, unit="m", lo=0.0, lo_open=True, doc="robot-robot radius R_c1 of Eq. (5) (Section 4: 0.9)")
     rc2: float = option(0.75, unit="m", lo=0.0, lo_open=True, doc="robot-obstacle radius R_c2 of Eq. (6) (Section 4: 0.75)")

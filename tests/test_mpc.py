@@ -501,18 +501,18 @@ def test_theorem1_optimal_cost_is_nonincreasing_on_the_nominal_loop():
 
 def test_settings_presets_and_the_order_of_overrides():
     sc = load_scenario(PAPER_TOML)
-    p = resolve_settings(MPCOptions(), "paper", sc.controller.horizon)
+    p = resolve_settings(MPCOptions(), "paper")
     assert (p.horizon, p.terminal, p.terminal_cost, p.fallback, p.gain_penalty) == (0.1, "hard", "eq29", "zero", 0.0)
-    assert p == dataclasses.replace(PAPER, horizon=sc.controller.horizon)
-    c = resolve_settings(sc.mpc, None, sc.controller.horizon)
+    assert p == PAPER  # Section 4: Tp = 0.1 s
+    c = resolve_settings(sc.mpc, None)
     assert c == MPCSettings() and c.setting == "corrected" and c.horizon > 1.0 and c.fallback == "shifted"
     opts = parse_mpc({"setting": "corrected", "horizon": 0.8, "margin": 0.02})
     assert opts == MPCOptions("corrected", (("horizon", 0.8), ("margin", 0.02)))
     assert (resolve_settings(opts).horizon, resolve_settings(opts).margin) == (0.8, 0.02)
     # the caller's setting wins over the file's, the caller's overrides over the file's and the preset's
     assert resolve_settings(opts, "paper").setting == "paper" and resolve_settings(opts, "paper").horizon == 0.8
-    assert resolve_settings(opts, "paper", 0.1, margin=0.05, horizon=0.3) == dataclasses.replace(PAPER, horizon=0.3, margin=0.05)
-    assert resolve_settings(parse_mpc({"setting": "paper"}), None, 0.2).horizon == 0.2
+    assert resolve_settings(opts, "paper", margin=0.05, horizon=0.3) == dataclasses.replace(PAPER, horizon=0.3, margin=0.05)
+    assert resolve_settings(parse_mpc({"setting": "paper", "horizon": 0.2}), None).horizon == 0.2
 
 
 @pytest.mark.parametrize(
@@ -538,13 +538,13 @@ def test_bad_mpc_table_is_refused_with_the_key(table, words):
 
 def test_bad_keyword_overrides_are_refused_like_the_file():
     with pytest.raises(ScenarioError, match=r"mpc\.gain_bound: expected > 0"):
-        resolve_settings(None, None, None, gain_bound=0.0)
+        resolve_settings(None, None, gain_bound=0.0)
     with pytest.raises(ScenarioError, match="mpc.setting"):
         resolve_settings(None, "fast")
     with pytest.raises(ScenarioError, match="mpc.setting"):
         resolve_settings(MPCOptions("corrected", (("setting", "paper"),)))
     with pytest.raises(ScenarioError, match="unknown"):
-        resolve_settings(None, None, None, bogus=1)
+        resolve_settings(None, None, bogus=1)
 
 
 def _tiny(**controller):

@@ -39,7 +39,7 @@ def base():
     """A valid three-robot scenario touching every table."""
     return {
         "duration": 1.0,
-        "controller": {"delta": 0.01, "lambda": -10.0, "horizon": 0.1, "q_weight": 1.0, "rc1": 0.9, "rc2": 0.75},
+        "controller": {"delta": 0.01, "lambda": -10.0, "q_weight": 1.0, "rc1": 0.9, "rc2": 0.75},
         "fixed": {"alpha": -5.0, "k": -1.0},
         "network": {
             "delay_ac": {"kind": "uniform", "low": 0.02, "high": 0.03},
@@ -183,7 +183,7 @@ def test_bad_start_is_refused_before_the_run(start, fragments):
 def test_defaults_are_the_paper_section4_values():
     sc = scenario_from_dict({"robots": base()["robots"][:1]})
     # Section 4: Lambda = -10 I, Tp = 0.1, Q = I, Rc1 = 0.9, Rc2 = 0.75; total delay 0.05 s on average
-    assert (sc.controller.lam, sc.controller.horizon, sc.controller.q_weight) == (-10.0, 0.1, 1.0)
+    assert (sc.controller.lam, sc.controller.q_weight) == (-10.0, 1.0)
     assert (sc.controller.rc1, sc.controller.rc2) == (0.9, 0.75)
     net = sc.network
     assert (net.delay_ac.low + net.delay_ac.high) / 2 + net.tau_ca_bar == pytest.approx(0.05)
@@ -196,7 +196,7 @@ def test_defaults_are_the_paper_section4_values():
 def test_paper_file_matches_section4_and_its_comments():
     sc = load_scenario(PAPER)
     assert sc.n_robots == 3 and sc.duration == 20.0
-    assert sc.controller == ControllerParams(delta=0.01, lam=-10.0, horizon=0.1, q_weight=1.0, rc1=0.9, rc2=0.75)
+    assert sc.controller == ControllerParams(delta=0.01, lam=-10.0, q_weight=1.0, rc1=0.9, rc2=0.75)
     assert [p.params["radius"] for p in sc.paths] == [3.0, 4.5, 6.0]
     # the comments: rectangles of half-width 0.3 m centred at polar (6.6 m, 140 deg) and (3.75 m, 60 deg)
     for rect, (r, deg) in zip(sc.obstacles, [(6.6, 140.0), (3.75, 60.0)]):
@@ -270,14 +270,16 @@ def test_validation_does_not_mutate_the_input():
     assert data == snapshot
 
 
-@pytest.mark.parametrize("section, old, new", [("controller", "sampling", "delta"), ("network", "delay_ca_bound", "tau_ca_bar")])
+@pytest.mark.parametrize("section, old, new", [("controller", "sampling", "controller.delta"),
+                                               ("network", "delay_ca_bound", "network.tau_ca_bar"),
+                                               ("controller", "horizon", "mpc.horizon")])
 def test_renamed_key_gets_an_error_that_names_the_new_key(section, old, new):
     data = base()
-    data[section][old] = data[section].pop(new)
+    data[section][old] = 0.01
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(data)
     msg = str(info.value)
-    assert msg.startswith(f"{section}.{old}") and f"renamed to {section}.{new}" in msg
+    assert msg.startswith(f"{section}.{old}") and f"expected {new} instead" in msg
 
 
 def test_format_reference_in_the_repository_is_generated_from_the_declarations():
@@ -303,7 +305,7 @@ def test_format_reference_lists_every_declared_key_with_its_default():
     assert "| `lambda` | `-10` | 1/s |" in text  # the file key, not the field name
 
 
-@given(st.sampled_from(sorted(k for k in ("delta", "horizon", "q_weight", "rc1", "rc2"))), st.floats(0.01, 10.0))
+@given(st.sampled_from(sorted(k for k in ("delta", "q_weight", "rc1", "rc2"))), st.floats(0.01, 10.0))
 def test_every_controller_key_round_trips_through_the_parser(key, value):
     data = base()
     data["controller"][key] = value

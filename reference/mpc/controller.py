@@ -159,7 +159,7 @@ class MPCController:
             If ``delta`` breaks Eq. (15) or the loop's largest delay makes Eq. (29) unsatisfiable.
         """
         ctrl = scenario.controller
-        st = resolve_settings(scenario.mpc, setting, ctrl.horizon, **overrides)
+        st = resolve_settings(scenario.mpc, setting, **overrides)
         _check_conditions(scenario, st)
         return cls(st, ctrl.q_weight, ctrl.rc1, ctrl.rc2)
 

@@ -127,7 +127,6 @@ class MPCSettings:
 
 
 #: The ``paper`` preset: the paper's formulation (Section 3), every field that differs from ``corrected``.
-#: Its horizon is replaced by the scenario's ``[controller] horizon`` (:func:`resolve_settings`).
 PAPER = replace(
     MPCSettings(),
     setting="paper",
@@ -207,14 +206,12 @@ def parse_mpc(table, where="mpc"):
     return MPCOptions(name, tuple(over.items()))
 
 
-def resolve_settings(options=None, setting=None, paper_horizon=None, **overrides):
+def resolve_settings(options=None, setting=None, **overrides):
     """The :class:`MPCSettings` of a run: preset, then the file's overrides, then the caller's (Section 3).
 
-    The preset is ``setting or options.setting``; for ``paper`` the horizon
-    defaults to ``paper_horizon`` (the scenario's ``[controller] horizon``, the
-    paper's ``Tp``).  A ``horizon`` in the overrides wins over it.  The file's overrides (``options.overrides``) win over the
-    preset and the keyword ``overrides`` over both; every value is validated
-    as in :func:`parse_mpc`.
+    The preset is ``setting or options.setting``; the file's overrides (``options.overrides``, e.g. its
+    ``horizon``, the paper's ``T_p``) win over the preset and the keyword ``overrides`` over both; every value
+    is validated as in :func:`parse_mpc`.
 
     Parameters
     ----------
@@ -222,8 +219,6 @@ def resolve_settings(options=None, setting=None, paper_horizon=None, **overrides
         The scenario's ``[mpc]`` (default: ``MPCOptions()``, the corrected preset).
     setting : str, optional
         ``"paper"`` or ``"corrected"``; wins over ``options.setting``.
-    paper_horizon : float, optional
-        ``Tp`` [s] of the ``paper`` preset.
     **overrides
         Further :class:`MPCSettings` fields.
 
@@ -234,8 +229,6 @@ def resolve_settings(options=None, setting=None, paper_horizon=None, **overrides
     options = MPCOptions() if options is None else options
     name = _setting(setting or options.setting, "mpc")
     base = PAPER if name == "paper" else MPCSettings()
-    if name == "paper" and paper_horizon is not None:
-        base = replace(base, **_checked({"horizon": paper_horizon}, "controller"))
     file = _checked(options.overrides, "mpc")
     given = _checked(overrides, "mpc")
     return replace(base, **{**file, **given})
