@@ -1,8 +1,9 @@
 """From a scenario to the objects of one run: paths, planner, network, plant, controller (Section 4).
 
 The one module that knows every controller and every plant: :func:`make_controller` builds ``auxiliary``
-(Eq. (11)), ``fixed`` (Eq. (8) with the ``[fixed]`` gains), ``mpc`` (Eqs. (21)-(25)) and ``baseline`` (the LMI
-design of Section 4); :func:`make_plant` the kinematic unicycles of Eq. (1) or the MuJoCo robots of Fig. 5.
+(Eq. (11)), ``fixed`` (Eq. (8) with the ``[fixed]`` gains), ``mpc`` (Eqs. (21)-(25)), ``baseline`` (the LMI
+design of Section 4) and ``cbf`` (the barrier filter of Eqs. (5), (6) on the offset points of Eq. (4));
+:func:`make_plant` the kinematic unicycles of Eq. (1) or the MuJoCo robots of Fig. 5.
 :func:`run_scenario` builds everything and runs :func:`reference.simulation.simulate`.
 """
 
@@ -15,8 +16,9 @@ import numpy as np
 from . import kinematics
 from .basic import AuxiliaryController, FixedController
 from .baseline import design_for
+from .cbf import CBFController
 from .exceptions import ScenarioError
-from .geometry import rect_distance
+from .geometry import pair_distances, pair_indices, rect_distance
 from .mpc import MPCController
 from .network import Network
 from .plant import KinematicPlant
@@ -35,7 +37,7 @@ __all__ = [
     "run_scenario",
 ]
 
-CONTROLLERS = ("auxiliary", "fixed", "mpc", "baseline")
+CONTROLLERS = ("auxiliary", "fixed", "mpc", "baseline", "cbf")
 
 
 def make_controller(name, scenario, **options):
@@ -45,16 +47,20 @@ def make_controller(name, scenario, **options):
     ----------
     name : str
         ``"auxiliary"`` (Eq. (11)), ``"fixed"`` (Eq. (8) with the scenario's ``[fixed]`` gains), ``"mpc"``
-        (Eqs. (21)-(25)), ``"baseline"`` (the LMI design of Section 4).
+        (Eqs. (21)-(25)), ``"baseline"`` (the LMI design of Section 4), ``"cbf"`` (the barrier filter of
+        Eqs. (5), (6), :mod:`reference.cbf`).
     scenario : reference.scenario.Scenario
     **options
         Passed to the controller (``setting`` and :class:`reference.mpc.MPCSettings` fields for ``mpc``;
-        ``method``, ``k_max``, ``tau``, ``settings`` for ``baseline``).
+        ``method``, ``k_max``, ``tau``, ``settings`` for ``baseline``; :class:`reference.cbf.CBFSettings`
+        fields for ``cbf``).
 
     Returns
     -------
     reference.interfaces.Controller
     """
+    if name in ("auxiliary", "fixed") and options:
+        raise ScenarioError(f"{name} controller: expected no options (it has none), got {sorted(options)}")
     if name == "auxiliary":
         return AuxiliaryController()
     if name == "fixed":
@@ -66,6 +72,8 @@ def make_controller(name, scenario, **options):
         ctrl = FixedController(design.alpha, design.k, name="baseline", status="baseline")
         ctrl.design = design
         return ctrl
+    if name == "cbf":
+        return CBFController.from_scenario(scenario, **options)
     raise ScenarioError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
@@ -189,13 +197,11 @@ def _check_start(scenario, poses):
                     f"robots[{i}].start: expected the robot's offset point outside every obstacle, "
                     f"got it inside obstacles[{k}] = {rect.tolist()}"
                 )
-    for i in range(n):
-        for j in range(i + 1, n):
-            dist = float(np.linalg.norm(q[i] - q[j]))
-            if dist < 1e-6:
-                raise ScenarioError(
-                    f"robots[{j}].start: expected robots apart, got robot {j} on top of robot {i} (distance {dist:.3g} m)"
-                )
+    for (i, j), dist in zip(pair_indices(n), pair_distances(q)):
+        if dist < 1e-6:
+            raise ScenarioError(
+                f"robots[{j}].start: expected robots apart, got robot {j} on top of robot {i} (distance {dist:.3g} m)"
+            )
 
 
 def build_world(scenario, plant=None, seed=None):

@@ -3,21 +3,22 @@
 A scenario is a TOML file (read with :mod:`tomllib`) with the sections below; every section but
 ``[[robots]]`` may be left out.  Each section is parsed once, at load, into a frozen dataclass whose fields
 carry their default (the paper's Section 4 value where the paper gives one), unit and bounds
-(declared in :mod:`reference.scenario_sections`); ``[mpc]`` and ``[baseline]`` are parsed by the settings of their
-controllers (:mod:`reference.mpc.settings`, :mod:`reference.baseline.settings`).  Unknown keys are errors,
-and every error names the key, the expected value and what was found.  The key-by-key reference,
+(declared in :mod:`reference.scenario_sections`); ``[mpc]``, ``[baseline]`` and ``[cbf]`` are parsed by the
+settings of their controllers (:mod:`reference.mpc.settings`, :mod:`reference.baseline.settings`,
+:mod:`reference.cbf.settings`).  Unknown keys are errors, and every error names the key, the expected value and what was found.  The key-by-key reference,
 generated from these declarations, is ``validation/scenarios/README.md``
 (:func:`validation.scenario_doc.format_reference`; ``tests/test_scenario.py`` checks it is current)::
 
     duration = 20.0
-    [controller]          # delta, lambda, horizon, q_weight, rc1, rc2
+    [controller]          # delta, lambda, q_weight, rc1, rc2
     [fixed]               # alpha, k: gains of the `fixed` controller
     [network]             # delay_ac, delay_ca, tau_ca_bar, loss, seed, on_missing
     [robot]               # d, v_max, omega_max
     [planner]             # sensing_range, clearance
     [plant]               # kind, step
-    [mpc]                 # setting = "paper" | "corrected", then any MPCSettings field
+    [mpc]                 # setting = "paper" | "corrected", then any MPCSettings field (horizon = T_p, ...)
     [baseline]            # method, k_max, tau
+    [cbf]                 # gamma, compensate_delay, nominal, u_max, ...: the barrier filter
     [[robots]]            # one table per robot, in order
     path = { kind = "arc", center = [0.0, 0.0], radius = 3.0, start_deg = 180.0, end_deg = 0.0, duration = 18.0 }
     start = [x, y, theta_deg]            # optional, pose of the wheel-axis centre
@@ -39,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .baseline.settings import BaselineOptions, parse_baseline
+from .cbf.settings import CBFSettings, parse_cbf
 from .exceptions import ReferenceError_, ScenarioError
 from .mpc.settings import MPCOptions, parse_mpc
 from .options import Table, is_number, parse_section
@@ -114,6 +116,8 @@ class Scenario:
         The ``[mpc]`` table, validated.
     baseline : reference.baseline.settings.BaselineOptions
         The ``[baseline]`` table, validated.
+    cbf : reference.cbf.settings.CBFSettings
+        The ``[cbf]`` table, validated.
     source : str
         Where the scenario came from (file path or ``"<dict>"``).
     """
@@ -132,6 +136,7 @@ class Scenario:
     fixed_k: np.ndarray
     mpc: MPCOptions
     baseline: BaselineOptions
+    cbf: CBFSettings = CBFSettings()
     source: str = "<dict>"
 
     @property
@@ -149,7 +154,7 @@ def _section(top, name):
     for old, new in RENAMED.items():
         sec, key = old.split(".")
         if sec == name and key in t.data:
-            raise ScenarioError(f"{old}: renamed to {sec}.{new} (the paper's symbol); got {key} = {t.data[key]!r}")
+            raise ScenarioError(f"{old}: expected {new} instead (one key per paper symbol, paper_notes.md); got {key} = {t.data[key]!r}")
     return parse_section(SECTIONS[name], t.data, name)
 
 
@@ -270,6 +275,7 @@ def scenario_from_dict(data, source="<dict>"):
     outages = _outages(top, len(paths))
     mpc = parse_mpc(top.raw("mpc", {}), "mpc")
     baseline = parse_baseline(top.raw("baseline", {}), "baseline")
+    cbf = parse_cbf(top.raw("cbf", {}), "cbf")
     top.done()
     return Scenario(
         duration=duration,
@@ -281,6 +287,7 @@ def scenario_from_dict(data, source="<dict>"):
         fixed_k=kk,
         mpc=mpc,
         baseline=baseline,
+        cbf=cbf,
         source=source,
         **sections,
     )

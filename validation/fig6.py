@@ -1,4 +1,4 @@
-"""Fig. 6: distances between every pair of robots over time, baseline beside the MPC.
+"""Fig. 6: distances between every pair of robots over time, baseline beside the MPC and the barrier filter.
 
 ``python -m validation.fig6 [--out DIR] [--quick]`` (default ``figures``).
 
@@ -7,8 +7,11 @@ conventional LMI-tuned fixed gains (Section 4, ref. 33: our
 :mod:`reference.baseline`): they track their desired paths and so go below
 ``Rc1 = 0.9`` m where the planner's corrections bring the desired paths closer
 than that.  This figure draws it beside the same distances under the MPC of
-Eqs. (21)-(25) in its ``corrected`` setting and, in a third panel, in its
-``paper`` setting (``reference.mpc``; full runs only).  Solid: actual distances
+Eqs. (21)-(25) in its ``corrected`` setting, in its ``paper`` setting
+(``reference.mpc``; full runs only), and under the control-barrier-function
+filter (``reference.cbf``) with the delayed samples taken as current (full runs
+only) and with its conditions written at the state predicted over the known
+delay (``cbf compensated``).  Solid: actual distances
 ``||q_i - q_j||`` of Eq. (5) at every plant step; dotted: the distances of the
 desired points in force ``||q_id - q_jd||`` (the ``q_ijd`` of Eq. (16)).
 Writes ``DIR/fig6.png`` and ``DIR/fig6.json``.
@@ -16,20 +19,57 @@ Writes ``DIR/fig6.png`` and ``DIR/fig6.json``.
 
 from __future__ import annotations
 
+import functools
+import math
 from pathlib import Path
 
 import numpy as np
+
+from reference.assemble import run_scenario
 
 from .common import cli_parser, label, metrics_line, paper_scenario, quick_duration, run
 from .io import write_json
 from .plotting import plt
 
-# The panels, left to right: (controller, MPC setting).  The ``paper`` MPC costs about four times the
-# CPU of the corrected one per simulated second (most of its ticks end infeasible at the time budget),
-# so --quick leaves it out.
-PANELS = (("baseline", None), ("mpc", "corrected"), ("mpc", "paper"))
-QUICK_PANELS = PANELS[:2]
+#: The setting of the barrier filter that writes its conditions at the predicted state (``compensate_delay``).
+CBF_COMPENSATED = "compensated"
+# The panels, left to right, top to bottom: (controller, setting); the setting of ``cbf`` is None (the delayed
+# samples as current) or CBF_COMPENSATED.  The ``paper`` MPC costs about four times the CPU of the corrected
+# one per simulated second (most of its ticks end infeasible at the time budget), so --quick leaves it out.
+PANELS = (("baseline", None), ("mpc", "corrected"), ("mpc", "paper"), ("cbf", None), ("cbf", CBF_COMPENSATED))
+QUICK_PANELS = (("baseline", None), ("mpc", "corrected"), ("cbf", CBF_COMPENSATED))
+COLUMNS = 3  # panels per row
 PAIR_COLOURS = ("tab:purple", "tab:brown", "tab:red", "tab:olive", "tab:cyan", "tab:pink")
+
+
+@functools.lru_cache(maxsize=8)
+def _cbf_run(compensate, duration, seed):
+    return run_scenario(paper_scenario(), "cbf", seed=seed, duration=duration, compensate_delay=compensate)
+
+
+def run_panel(controller, setting=None, duration=None, seed=None):
+    """The paper scenario under one panel's controller, simulated once per process (Fig. 2).
+
+    :func:`validation.common.run` for every controller but ``cbf``, whose setting is ``None`` or
+    :data:`CBF_COMPENSATED` (``compensate_delay``), kept in this module's own cache.
+
+    Parameters
+    ----------
+    controller : str
+    setting : str, optional
+    duration : float, optional
+        [s]; ``None``: the scenario's.
+    seed : int, optional
+        Network seed.
+
+    Returns
+    -------
+    reference.simulation.SimResult
+        Shared between callers: treat it as read-only.
+    """
+    if controller == "cbf":
+        return _cbf_run(setting == CBF_COMPENSATED, None if duration is None else float(duration), seed)
+    return run(controller, setting, duration, seed)
 
 
 def pair_metrics(res):
@@ -54,8 +94,13 @@ def pair_metrics(res):
 def draw(runs, path, rc1):
     """One panel per run, shared axes: pair distances (solid), desired (dotted), ``Rc1`` line (Fig. 6)."""
     n_p = len(runs)
-    fig, axes = plt.subplots(1, n_p, figsize=(5.2 * n_p, 4.4), sharex=True, sharey=True, squeeze=False)
-    for ax, (name, res, m) in zip(axes[0], runs):
+    cols = min(n_p, COLUMNS)
+    rows = math.ceil(n_p / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.4 * rows + 0.4), sharex=True, sharey=True,
+                             squeeze=False)
+    for ax in axes.flat[n_p:]:
+        ax.set_visible(False)
+    for ax, (name, res, m) in zip(axes.flat, runs):
         pd = res.pair_distances()
         qdf = res.qd_fine
         ii, jj = np.triu_indices(qdf.shape[1], 1)
@@ -75,13 +120,15 @@ def draw(runs, path, rc1):
             title += "\n(run aborted: " + m["aborted"][:60] + ")"
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("t [s]")
+        ax.tick_params(labelbottom=True)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("distance between robots [m]")
+    for row in axes:
+        row[0].set_ylabel("distance between robots [m]")
     axes[0][0].set_ylim(0.0, None)
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels))
     fig.suptitle("Fig. 6: relative distances of the robots (solid: actual, dotted: desired points in force)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.tight_layout(rect=(0, 0.07 / rows, 1, 1))
     fig.savefig(path, dpi=130)
     plt.close(fig)
 
@@ -89,7 +136,8 @@ def draw(runs, path, rc1):
 def main(out_dir="figures", quick=False, panels=None):
     """Simulate (or reuse) the runs, draw ``DIR/fig6.png``, write ``DIR/fig6.json``; return the metrics (Fig. 6).
 
-    ``panels`` is a sequence of ``(controller, setting)``; default :data:`PANELS` (:data:`QUICK_PANELS` if quick).
+    ``panels`` is a sequence of ``(controller, setting)`` (:func:`run_panel`); default :data:`PANELS`
+    (:data:`QUICK_PANELS` if quick).
     """
     if panels is None:
         panels = QUICK_PANELS if quick else PANELS
@@ -98,7 +146,7 @@ def main(out_dir="figures", quick=False, panels=None):
     out.mkdir(parents=True, exist_ok=True)
     runs, metrics = [], {}
     for controller, setting in panels:
-        res = run(controller, setting, quick_duration(quick))
+        res = run_panel(controller, setting, quick_duration(quick))
         m = pair_metrics(res)
         m["controller"] = label(controller, setting)
         runs.append((m["controller"], res, m))

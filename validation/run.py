@@ -1,6 +1,8 @@
 """Run any scenario file with any controller and write its results.
 
 ``python -m validation.run SCENARIO.toml --controller NAME --out DIR [--seed N] [--quiet]``
+(``--mpc-setting paper|corrected`` for ``mpc``; ``--cbf-compensate`` / ``--no-cbf-compensate`` for ``cbf``:
+its ``compensate_delay``, overriding the file's ``[cbf]``)
 
 Writes ``trajectory.csv`` (one row per robot per controller tick, ``x, y`` the
 offset point), ``metrics.json`` and ``paths.png`` into ``DIR``.  Bad input
@@ -38,7 +40,7 @@ def summary_line(m):
     return "; ".join(parts)
 
 
-def run(scenario_path, controller, out, seed=None, quiet=False, mpc_setting=None, duration=None):
+def run(scenario_path, controller, out, seed=None, quiet=False, mpc_setting=None, duration=None, cbf_compensate=None):
     """Load a scenario file, run it (Fig. 2's closed loop), write the results into ``out``.
 
     Parameters
@@ -57,6 +59,8 @@ def run(scenario_path, controller, out, seed=None, quiet=False, mpc_setting=None
         ``"paper"`` or ``"corrected"`` (only for ``mpc``).
     duration : float, optional
         Overrides the scenario duration [s].
+    cbf_compensate : bool, optional
+        ``compensate_delay`` of the barrier filter (only for ``cbf``; overrides the file's ``[cbf]``).
 
     Returns
     -------
@@ -67,6 +71,8 @@ def run(scenario_path, controller, out, seed=None, quiet=False, mpc_setting=None
     opts = {}
     if controller == "mpc" and mpc_setting is not None:
         opts["setting"] = mpc_setting
+    if controller == "cbf" and cbf_compensate is not None:
+        opts["compensate_delay"] = bool(cbf_compensate)
     res = run_scenario(sc, controller, seed=seed, duration=duration, progress=not quiet, **opts)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -87,11 +93,13 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, default=None, help="network seed (overrides the file)")
     p.add_argument("--mpc-setting", choices=("paper", "corrected"), default=None)
+    p.add_argument("--cbf-compensate", action=argparse.BooleanOptionalAction, default=None,
+                   help="cbf: write the barrier conditions at the state predicted over the known delay")
     p.add_argument("--duration", type=float, default=None, help="override the scenario duration [s]")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     a = p.parse_args(argv)
     try:
-        m, res = run(a.scenario, a.controller, a.out, a.seed, a.quiet, a.mpc_setting, a.duration)
+        m, res = run(a.scenario, a.controller, a.out, a.seed, a.quiet, a.mpc_setting, a.duration, a.cbf_compensate)
     except (ReferenceError_, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

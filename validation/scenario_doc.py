@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from reference.baseline.settings import BaselineOptions
+from reference.cbf.settings import CBFSettings
 from reference.mpc.settings import PAPER, MPCSettings
 from reference.delays import DelayModel
 from reference.options import describe
@@ -64,20 +65,22 @@ def format_reference():
     parts = [
         "# The scenario format",
         "",
-        "Generated from the option declarations in `reference/scenario_sections.py`, `reference/mpc/settings.py` and",
-        "`reference/baseline/settings.py` by `python -m validation.scenario_doc`; `tests/test_scenario.py` fails",
-        "when this file and the code disagree.  Every section may be left out except `[[robots]]`.  A delay model",
-        'is a table `{ kind = "constant", value = .. }`, `{ kind = "uniform", low = .., high = .. }` or',
-        '`{ kind = "trace", values = [..], mode = "cycle" | "hold" }` [s].',
+        "Generated from the option declarations in `reference/scenario_sections.py`, `reference/mpc/settings.py`,",
+        "`reference/baseline/settings.py` and `reference/cbf/settings.py` by `python -m validation.scenario_doc`;",
+        "`tests/test_scenario.py` fails when this file and the code disagree.  Every section may be left out",
+        'except `[[robots]]`.  A delay model is a table `{ kind = "constant", value = .. }`,',
+        '`{ kind = "uniform", low = .., high = .. }` or `{ kind = "trace", values = [..], mode = "cycle" | "hold" }` [s].',
         "",
         "Top level: `duration` (default `20`, s, > 0): simulated time.",
     ]
     for name, cls in SECTIONS.items():
         parts += ["", f"## `[{name}]`", "", _first_line(cls), "", _rows_markdown(describe(cls))]
     parts += ["", "## `[mpc]`", "", "`setting` (`\"corrected\"` or `\"paper\"`) picks the defaults; every other key overrides one.",
-              "For `paper` the horizon defaults to `[controller] horizon`.", "",
+              "`horizon` is the paper's `T_p` (0.1 s in Section 4, the `paper` preset).", "",
               _rows_markdown(describe(MPCSettings), extra=describe(MPCSettings, base=PAPER))]
     parts += ["", "## `[baseline]`", "", _first_line(BaselineOptions), "", _rows_markdown(describe(BaselineOptions))]
+    parts += ["", "## `[cbf]`", "", _first_line(CBFSettings).rstrip(".") + ": `--controller cbf`.", "",
+              _rows_markdown(describe(CBFSettings))]
     parts += ["", "## `[[robots]]`, `[[obstacles]]`, `[[outages]]`", "",
               '- `[[robots]]`: `path = { kind = "arc", center = [x, y], radius, start_deg, end_deg, duration }` or',
               '  `{ kind = "line", start = [x, y], end = [x, y], duration }` [m, deg, s]; optional `start = [x, y, theta_deg]`,',

@@ -1,0 +1,191 @@
+"""What the central controller of Fig. 2 knows of the current errors: delayed samples carried forward (Eq. (10)).
+
+Section 2 and Fig. 2 of the paper: the controller holds, per robot, a sample ``q_i(t_s)`` that is
+``tau_ac`` old, and it knows every central input it sent that is still in the robots' buffers or acting.
+With the exact zero-order-hold discretization of Eq. (13) (Remark 1,
+:func:`reference.error_dynamics.zoh_discretize`; per robot, ``tau_ca_bar = m delta + eps``)
+
+.. math::  e_i[n+1] = A_{d,i} e_i[n] + G_{0,i} u_{c,i}[n-m] + G_{1,i} u_{c,i}[n-m-1],
+
+the errors of every tick up to the current one follow from the newest sample and those inputs
+(:meth:`DelayedErrors.reconstruct`, the recursion of Eq. (10) between samples), and the error at the
+application time ``t_n + tau_ca_bar`` of the input computed now follows from the same inputs
+(:meth:`DelayedErrors.at_application`): ``m`` more ticks of the recursion, then the fraction ``eps`` of a
+tick under the input applied then, ``e(eps) = e^{lambda eps} e + (e^{lambda eps} - 1) / lambda u``
+(Eq. (11) with a constant ``u_c``).  The inputs in flight at tick ``n`` are those of ticks
+``n - m - 1 .. n - 1``: all sent, so the prediction over the downlink bound needs nothing unknown.
+
+Not known to the controller, and so left out: a packet lost or late on the downlink (the robot applies
+zero, Eq. (11), while the controller counts what it sent), and a desired path bent by a detection between
+a sample and the current tick (the errors of the older samples are taken against the path in force now).
+
+The MPC of Eqs. (21)-(25) and the control-barrier-function filter both start from these errors.  The
+arithmetic of :meth:`DelayedErrors.reconstruct` is the MPC's own, operation for operation, so a controller
+that moves to it gets the same numbers to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .error_dynamics import DiscreteDelayModel
+from .exceptions import ShapeError
+
+__all__ = ["KEEP_TICKS", "DelayedErrors"]
+
+#: Samples and sent inputs older than this many ticks are dropped (a sample that old is never the newest
+#: under a bounded delay; the MPC's value).
+KEEP_TICKS = 50
+
+
+class DelayedErrors:
+    """The controller's record of samples and sent inputs, and the errors it reconstructs (Fig. 2, Eq. (10)).
+
+    Parameters
+    ----------
+    model : reference.error_dynamics.DiscreteDelayModel
+        The discretization of Eq. (13) (Remark 1) with the loop's ``delta`` and ``tau_ca_bar``.
+    keep_ticks : int
+        History kept [ticks] (:data:`KEEP_TICKS`).
+
+    Attributes
+    ----------
+    samples : list of dict
+        Per robot: sample tick -> offset point (2,) [m] as received.
+    sent : dict
+        Tick -> central inputs (N, 2) sent then [m/s] (zero where the link was down, Eq. (11)).
+    """
+
+    def __init__(self, model, keep_ticks=KEEP_TICKS):
+        if not isinstance(model, DiscreteDelayModel):
+            raise ShapeError(f"model: expected a DiscreteDelayModel from zoh_discretize, got {type(model).__name__}")
+        self.model = model
+        self.n = model.n_robots
+        self.delta = model.delta
+        self.keep_ticks = int(keep_ticks)
+        self.samples = [dict() for _ in range(self.n)]
+        self.sent = {}
+
+    def record_sent(self, k, u, link_up):
+        """Remember the central inputs sent at tick ``k`` (Fig. 2; zero where the link is down, Eq. (11)).
+
+        Parameters
+        ----------
+        k : int
+            Tick.
+        u : array_like, shape (N, 2)
+            Central inputs sent [m/s].
+        link_up : ndarray, shape (N,) of bool
+            The robots whose link is up at the tick.
+        """
+        u = np.array(u, float)
+        u[~link_up] = 0.0
+        self.sent[k] = u
+        for old in [t for t in self.sent if t < k - self.keep_ticks]:
+            del self.sent[old]
+
+    def input_history(self, k):
+        """The inputs of ticks ``k - m - 1 .. k - 1`` (the ones in flight at tick ``k``), (m + 1, N, 2) [m/s] (Remark 1)."""
+        m, n = self.model.m, self.n
+        return np.stack([self.sent.get(k - m - 1 + r, np.zeros((n, 2))) for r in range(m + 1)])
+
+    def reconstruct(self, obs, mm, desired):
+        """Errors at ticks ``k - mm .. k`` from the newest samples and the inputs in flight (Fig. 2, Eq. (10)).
+
+        Stores the observation's samples, then per robot: the measured error at each sample tick up to the
+        newest one (further back the oldest known error is held), and from the newest sample to tick ``k`` the
+        recursion ``e[j+1] = A_d e[j] + G_0 u[j-m] + G_1 u[j-m-1]`` with the inputs sent (none before the first).
+
+        Parameters
+        ----------
+        obs : reference.interfaces.Observation
+            Every robot has a sample (finite ``t_sample``).
+        mm : int
+            The largest measurement age [ticks] (rows of history wanted before tick ``k``).
+        desired : callable
+            ``desired(ticks) -> (T, N, 2)`` desired positions [m] at integer ticks (the planner's, Section 2).
+
+        Returns
+        -------
+        E_hist : ndarray, shape (mm + 1, N, 2)
+            Errors at ticks ``k - mm .. k`` [m].
+        """
+        k, n, model = obs.tick, self.n, self.model
+        delta = self.delta
+        E_hist = np.zeros((mm + 1, n, 2))
+        newest = np.full(n, -1)
+        for i in range(n):
+            if np.isfinite(obs.t_sample[i]):
+                s = int(round(obs.t_sample[i] / delta))
+                self.samples[i][s] = obs.q_meas[i].copy()
+                newest[i] = s
+        first = k - mm
+        lo = int(min(first, newest.min()))
+        ticks = np.arange(lo, k + 1)
+        qd = desired(ticks)
+        for i in range(n):
+            s = newest[i]
+            traj = np.zeros((len(ticks), 2))
+            # measured values for ticks <= s (hold the oldest known further back)
+            known = self.samples[i]
+            last = known[s] - qd[s - lo, i]
+            for idx in range(s - lo, -1, -1):  # backwards from s: older samples, held where missing
+                tk = ticks[idx]
+                if tk in known:
+                    last = known[tk] - qd[idx, i]
+                traj[idx] = last
+            # forward from s to k with the in-flight inputs: e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
+            e = traj[s - lo].copy()
+            for tk in range(s, k):
+                e = self._tick(i, e, tk)
+                traj[tk + 1 - lo] = e
+            E_hist[:, i] = traj[first - lo :]
+        for i in range(n):  # drop samples that can no longer be needed
+            for tk in [t for t in self.samples[i] if t < k - self.keep_ticks]:
+                del self.samples[i][tk]
+        return E_hist
+
+    def _tick(self, i, e, tk):
+        """One tick of robot ``i``'s recursion from tick ``tk`` (Remark 1): ``A_d e + G_0 u[tk-m] + G_1 u[tk-m-1]``."""
+        model = self.model
+        u0 = self.sent.get(tk - model.m)
+        u1 = self.sent.get(tk - model.m - 1)
+        return model.Ad[i] * e + (model.G0[i] * u0[i] if u0 is not None else 0.0) + (model.G1[i] * u1[i] if u1 is not None else 0.0)
+
+    def at_application(self, e_now, k):
+        """Errors at ``t_k + tau_ca_bar``, when the input computed at tick ``k`` starts to act (Fig. 2, Eq. (11)).
+
+        ``m`` ticks of the recursion of :meth:`reconstruct` (inputs of ticks ``k - m - 1 .. k - 2`` and
+        ``k - m .. k - 1``, all sent), then the fraction ``eps`` of a tick under the input of tick ``k - 1``:
+        ``e^{lambda eps} e + (e^{lambda eps} - 1) / lambda u`` (the exact solution of Eq. (11) with a
+        constant central input).  This is the predictor of a predictor-based barrier filter: the state the
+        new input acts on.
+
+        Parameters
+        ----------
+        e_now : array_like, shape (N, 2)
+            Errors at tick ``k`` [m] (the last row of :meth:`reconstruct`).
+        k : int
+            The current tick.
+
+        Returns
+        -------
+        ndarray, shape (N, 2)
+            Errors at ``t_k + tau_ca_bar`` [m].
+        """
+        model = self.model
+        out = np.array(e_now, float)
+        if out.shape != (self.n, 2):
+            raise ShapeError(f"e_now: expected shape ({self.n}, 2), got {out.shape}")
+        for i in range(self.n):
+            e = out[i].copy()
+            for tk in range(k, k + model.m):
+                e = self._tick(i, e, tk)
+            if model.eps > 0.0:
+                u_last = self.sent.get(k - 1)
+                lam = float(model.lam[i])
+                e = math.exp(lam * model.eps) * e + (math.expm1(lam * model.eps) / lam * u_last[i] if u_last is not None else 0.0)
+            out[i] = e
+        return out
