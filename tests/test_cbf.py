@@ -538,40 +538,6 @@ def test_delay_breaks_the_barrier_and_the_prediction_restores_it_on_the_paper_sc
 # ----------------------------------------------------------------------------- reference.estimation
 
 
-class _Twin:
-    """The MPC, with a DelayedErrors fed the same observations and inputs: their reconstructions compared."""
-
-    name = "mpc"
-
-    def __init__(self, mpc):
-        self.mpc, self.checked = mpc, 0
-
-    def reset(self, ctx):
-        self.mpc.reset(ctx)
-        self.est = DelayedErrors(self.mpc.model)
-
-    def step(self, obs):
-        if np.all(np.isfinite(obs.t_sample)):
-            mm = int(np.round((obs.t - obs.t_sample) / self.mpc.delta).astype(int).max())
-            ours = self.est.reconstruct(obs, mm, self.mpc._desired)
-            np.testing.assert_array_equal(ours, self.mpc._reconstruct(obs, mm))
-            np.testing.assert_array_equal(self.est.input_history(obs.tick), np.stack(
-                [self.mpc.sent.get(obs.tick - self.mpc.model.m - 1 + r, np.zeros((3, 2))) for r in range(self.mpc.model.m + 1)]))
-            self.checked += 1
-        out = self.mpc.step(obs)
-        self.est.record_sent(obs.tick, out.u, obs.link_up)
-        return out
-
-
-@pytest.mark.mpc
-def test_delayed_errors_reconstruct_is_the_mpcs_to_the_last_bit():
-    sc = load_scenario(PAPER_TOML)
-    sc = dataclasses.replace(sc, outages=((1, 0.1, 0.15),))  # an outage: zero inputs recorded for robot 1
-    twin = _Twin(MPCController.from_scenario(sc))
-    res = run_scenario(sc, twin, duration=0.4)
-    assert res.aborted is None and twin.checked > 30
-
-
 @settings(max_examples=40)
 @given(st.floats(0.0, 0.06), st.integers(0, 10_000))
 @example(tau_ca_bar=0.025, seed=1)

@@ -14,7 +14,7 @@ What the predictor starts from (Fig. 2)
 ---------------------------------------
 The controller does not know ``E(t)``: it holds, per robot, a sample that is
 ``tau_ac`` old, and it knows the inputs it already sent that are still in the
-buffers or acting.  :meth:`MPCController._reconstruct` carries ``E`` from the
+buffers or acting.  :meth:`reference.estimation.DelayedErrors.reconstruct` carries ``E`` from the
 newest samples forward to the current tick with those in-flight inputs (per
 robot, ``e' = lambda e + u_c``), and the new gains act only from
 ``t + tau_ca_bar`` on.  Future inputs are ``u[n] = K_n E[n - m]`` with ``m``
@@ -48,6 +48,7 @@ from ..conditions import max_delay, max_sampling_interval, mu_lower_bound
 from ..constraints import gamma_bound
 from ..control_law import central_input_matrix
 from ..error_dynamics import zoh_discretize
+from ..estimation import DelayedErrors
 from ..geometry import pair_distances, pair_indices
 from ..exceptions import ConditionError, ParameterError, SolverError
 from ..interfaces import ControlOutput
@@ -78,8 +79,6 @@ _SCALE = 10.0
 # Horizon-floor of the cost scaling: the cost of a 1-mm error on every robot over the horizon [m^2].
 _COST_FLOOR = 1e-6
 
-# Ticks of samples and sent inputs kept (more than any measurement age plus the actuation delay).
-_KEEP_TICKS = 50
 
 
 class _Budget(Exception):
@@ -178,8 +177,7 @@ class MPCController:
         st = self.settings
         self.H = max(1, int(round(st.horizon / self.delta)))
         self.block_ticks = max(1, int(round(min(st.block, 1e6) / self.delta))) if st.block < 1e8 else None
-        self.sent = {}  # tick -> (N, 2) input sent (zero where the link was down)
-        self.samples = [dict() for _ in range(self.n)]  # per robot: sample tick -> q (2,)
+        self.estimator = DelayedErrors(self.model)  # samples and inputs sent (Fig. 2)
         self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
         self._qd = {}  # tick -> desired positions (N, 2), valid while the planner's detections are unchanged
         self._qd_version = None
@@ -217,11 +215,11 @@ class MPCController:
         t0 = time.perf_counter()
         n, k = self.n, obs.tick
         if not np.all(np.isfinite(obs.t_sample)):
-            self._record_sent(k, np.zeros((n, 2)), obs)
+            self.estimator.record_sent(k, np.zeros((n, 2)), obs.link_up)
             return ControlOutput(np.zeros((n, 2)), np.zeros((n, n)), "no-measurement", time.perf_counter() - t0, {})
         ages = np.round((obs.t - obs.t_sample) / self.delta).astype(int)
         mm = int(ages.max())
-        E_hist = self._reconstruct(obs, mm)
+        E_hist = self.estimator.reconstruct(obs, mm, self._desired)
         prob, keys, gamma = self._problem(k, mm, E_hist)
         shifted, x0 = self._warm_start(prob, keys)
         x, status, info = self._solve(prob, x0, np.zeros_like(x0), t0, gamma)
@@ -230,7 +228,7 @@ class MPCController:
         # u_c = K e(t - tau) from each robot's own newest sample (Eq. (8)); the prediction instead delays every robot
         # by the largest age mm, which is the same on a network whose samples all have one age (paper_notes.md, sec. 6)
         u = central_input_matrix(E_hist[mm - ages, np.arange(n)], K0)
-        self._record_sent(k, u, obs)
+        self.estimator.record_sent(k, u, obs.link_up)
         self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
         info.update(gamma=float(gamma), n_params=int(len(keys)), m_meas=mm, cost=float(prob.objective_value(x)),
                     n_constraints=int(prob.n_selected))
@@ -241,7 +239,7 @@ class MPCController:
     def _problem(self, k, mm, E_hist):
         """The :class:`MPCProblem` of tick ``k`` (Eqs. (21)-(25), (28)), its parameter keys and ``gamma``."""
         st, model, H, n = self.settings, self.model, self.H, self.n
-        u_hist = np.stack([self.sent.get(k - model.m - 1 + r, np.zeros((n, 2))) for r in range(model.m + 1)])
+        u_hist = self.estimator.input_history(k)
         qd = self._desired(k + np.arange(H + 1))
         known, obs_mask = self._held_obstacles()
         gamma = gamma_bound(qd, known, self.rc1, self.rc2, mask=obs_mask)  # Eq. (28) over [t, t + Tp]
@@ -316,45 +314,6 @@ class MPCController:
                 x0 = hold
         return shifted, x0
 
-    def _reconstruct(self, obs, mm):
-        """Errors at ticks ``k-mm..k`` from the newest samples and the in-flight inputs (Fig. 2, Eq. (10))."""
-        k, n, model = obs.tick, self.n, self.model
-        delta = self.delta
-        E_hist = np.zeros((mm + 1, n, 2))
-        newest = np.full(n, -1)
-        for i in range(n):
-            if np.isfinite(obs.t_sample[i]):
-                s = int(round(obs.t_sample[i] / delta))
-                self.samples[i][s] = obs.q_meas[i].copy()
-                newest[i] = s
-        first = k - mm
-        lo = int(min(first, newest.min()))
-        ticks = np.arange(lo, k + 1)
-        qd = self._desired(ticks)
-        for i in range(n):
-            s = newest[i]
-            traj = np.zeros((len(ticks), 2))
-            # measured values for ticks <= s (hold the oldest known further back)
-            known = self.samples[i]
-            last = known[s] - qd[s - lo, i]
-            for idx in range(s - lo, -1, -1):  # backwards from s: older samples, held where missing
-                tk = ticks[idx]
-                if tk in known:
-                    last = known[tk] - qd[idx, i]
-                traj[idx] = last
-            # forward from s to k with the in-flight inputs: e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
-            e = traj[s - lo].copy()
-            for tk in range(s, k):
-                u0 = self.sent.get(tk - model.m)
-                u1 = self.sent.get(tk - model.m - 1)
-                e = model.Ad[i] * e + (model.G0[i] * u0[i] if u0 is not None else 0.0) + (model.G1[i] * u1[i] if u1 is not None else 0.0)
-                traj[tk + 1 - lo] = e
-            E_hist[:, i] = traj[first - lo :]
-        for i in range(n):  # drop samples that can no longer be needed
-            for tk in [t for t in self.samples[i] if t < k - _KEEP_TICKS]:
-                del self.samples[i][tk]
-        return E_hist
-
     def _desired(self, ticks):
         """Desired positions (T, N, 2) at ``ticks`` [m], cached per tick until a detection bends a path (Section 2)."""
         planner = self.ctx.planner
@@ -381,13 +340,6 @@ class MPCController:
                 self._predictors.clear()
             pred = self._predictors[key] = Predictor(self.model, mm, self.H, bt, params)
         return pred
-
-    def _record_sent(self, k, u, obs):
-        u = np.array(u, float)
-        u[~obs.link_up] = 0.0
-        self.sent[k] = u
-        for old in [t for t in self.sent if t < k - _KEEP_TICKS]:
-            del self.sent[old]
 
     # -- the solver ----------------------------------------------------------------------
     def _solve(self, prob, x0, zero, t0, gamma):
