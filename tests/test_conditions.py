@@ -352,6 +352,269 @@ def test_paper_parameters_dataclass():
     assert p.tau / p.delta == pytest.approx(5)
 
 
+# ---------------------------------------------------------------- what a result and a refusal say
+
+
+def _boundary(f, x0):
+    """A float next to ``x0`` where ``f`` is exactly 1.0 (searched over a few hundred ulps), or None."""
+    for k in range(400):
+        for x in (x0 + k * np.spacing(x0), x0 - k * np.spacing(x0)):
+            if f(x) == 1.0:
+                return x
+    return None
+
+
+def test_eq15_is_strict_where_its_left_side_equals_one():
+    """At a delta where B(delta, 0) (the left side of Eq. (15)) is exactly 1 the condition fails, margin 0."""
+    delta = _boundary(lambda d: appendix_integral_bound(LAM, d, 0.0), max_sampling_interval(LAM))
+    assert delta is not None
+    r = eq15(LAM, delta)
+    assert r.holds is False and r.margin == 0.0
+
+
+def test_eq29_is_strict_mu_equal_to_its_bound_fails():
+    mu_min = mu_lower_bound(LAM, 1.0, DELTA, TAU)
+    r = eq29(mu_min, LAM, 1.0, DELTA, TAU)
+    assert r.holds is False and r.margin == 0.0
+    for mu in (0.5 * mu_min, 2.0 * mu_min):
+        r = eq29(mu, LAM, 1.0, DELTA, TAU)
+        assert r.holds is (mu > mu_min) and r.margin == pytest.approx(mu - mu_min, rel=1e-12)
+
+
+def test_eq29_has_no_mu_where_its_denominator_is_zero():
+    """At a tau where B(delta, tau) is exactly 1 (denominator 1 - B = 0) no mu satisfies Eq. (29)."""
+    tau = _boundary(lambda t: appendix_integral_bound(LAM, DELTA, t), max_delay(LAM, DELTA))
+    assert tau is not None
+    with pytest.raises(ConditionError, match=r"tau: Eq. \(29\) cannot be met"):
+        mu_lower_bound(LAM, 1.0, DELTA, tau)
+    r = eq29(1e9, LAM, 1.0, DELTA, tau)
+    assert r.holds is False and r.margin == -math.inf and r.equation == "Eq. (29)"
+    assert r.message.startswith("tau: Eq. (29) cannot be met")
+
+
+def test_appendix_form_of_eq29_needs_lambda_norm_above_one_half():
+    with pytest.raises(ConditionError, match=r"lam: the appendix form of Eq. \(29\) needs 1 - 1/\(2 \|\|Lambda\|\|\) > 0"):
+        mu_lower_bound_appendix(-0.5, 1.0, DELTA, 0.0)  # 1 - 1/(2L) = 0
+    assert mu_lower_bound_appendix(-0.6, 1.0, DELTA, 0.0) > 0
+
+
+@given(feasible_points(), st.floats(0.0, 1.0), st.floats(0.0, 5.0))
+@example((10.0, 1.0, DELTA, TAU), 1.0, 0.02)
+def test_descent_coefficient_is_the_appendix_bracket(pt, frac, mu):
+    """descent_coefficient = lambda_max(Q) sigma + mu (B(sigma, tau) - 1), with B as printed in the appendix."""
+    lam_norm, qmax, delta, tau = pt
+    sigma = frac * delta
+    expected = bracket(mu, qmax, lam_norm, sigma, tau)
+    assert descent_coefficient(mu, -lam_norm, qmax, sigma, tau) == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert descent_coefficient(mu, [-lam_norm, -1.0], qmax * np.eye(4), sigma, tau) == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_eq15_notes_that_no_delta_works_exactly_when_lambda_norm_is_at_most_one():
+    note = "; no delta > 0 satisfies Eq. (15) when ||Lambda|| <= 1"
+    for lam_norm in (1.0, 0.5):
+        r = eq15(-lam_norm, DELTA)
+        assert r.message.startswith("Eq. (15): ") and r.message.endswith(note)
+    assert "no delta" not in eq15(-1.5, DELTA).message  # L = 1.5: delta < acosh(1.5)/3 = 0.32 s works
+    assert eq15(-1.5, DELTA).holds
+
+
+def test_each_check_states_its_equation_the_relation_found_and_the_numbers():
+    """``equation`` names the condition, ``message`` the relation that was found between the numbers compared."""
+    r = eq15(LAM, DELTA)
+    assert r.equation == "Eq. (15)" and f"= {lhs15(10, DELTA):.6g} < 1 at ||Lambda|| = 10 1/s, delta = 0.01 s" in r.message
+    r = eq15(LAM, 0.2)
+    assert r.equation == "Eq. (15)" and f"= {lhs15(10, 0.2):.6g} >= 1 at" in r.message
+    mu_min = mu_lower_bound(LAM, 1.0, DELTA, TAU)
+    for mu, rel in ((0.02, ">"), (0.01, "<=")):
+        r = eq29(mu, LAM, 1.0, DELTA, TAU)
+        assert r.equation == "Eq. (29)"
+        assert r.message == f"Eq. (29): mu = {mu:g} {rel} lambda_max(Q) delta / (1 - B(delta, tau)) = {mu_min:.6g}"
+    qd = np.array([[[0.0, 0.0], [2.0, 0.0]], [[0.0, 0.0], [1.8, 0.0]]])
+    for gamma, rel in ((0.4, "<="), (0.5, ">")):
+        r = eq26(gamma, qd, 0.9)
+        assert r.equation == "Eq. (26)"
+        assert r.message == f"Eq. (26): gamma = {gamma:g} {rel} min (||q_id - q_jd|| - Rc1) / 2 = 0.45 m (sample 1, pair (0, 1))"
+    b27 = math.sqrt(4.64) - 0.75
+    for gamma, rel in ((0.4, "<="), (1.5, ">")):
+        r = eq27(gamma, qd, [[1.0, 2.0]], 0.75)
+        assert r.equation == "Eq. (27)"
+        assert r.message == f"Eq. (27): gamma = {gamma:g} {rel} min dist(q_id, O_k) - Rc2 = {b27:.6g} m (sample 1, robot 1, obstacle 0)"
+    r = eq28(0.4, qd, [[1.0, 2.0]], 0.9, 0.75)
+    assert r.equation == "Eq. (28)"
+    assert r.message == f"Eq. (28): {eq26(0.4, qd, 0.9).message}; {eq27(0.4, qd, [[1.0, 2.0]], 0.75).message}"
+
+
+def test_eq26_eq27_without_a_pair_or_an_obstacle_hold_and_say_why():
+    qd = np.zeros((3, 1, 2))
+    r = eq26(5.0, qd, 0.9)
+    assert r.holds is True and r.margin == math.inf and r.equation == "Eq. (26)"
+    assert r.message == "Eq. (26): a single robot has no pair; holds trivially"
+    for obstacles in (None, np.zeros((0, 4))):
+        r = eq27(5.0, qd, obstacles, 0.75)
+        assert r.holds is True and r.margin == math.inf and r.equation == "Eq. (27)"
+        assert r.message == "Eq. (27): no obstacle; holds trivially"
+
+
+def test_eq26_eq27_name_the_binding_sample_pair_robot_and_obstacle():
+    """Four robots on a line, three horizon samples: the binding pair is (2, 3) at sample 2, the binding
+    robot-obstacle combination robot 1 with obstacle 1 at sample 1."""
+    base = np.array([[0.0, 0.0], [3.0, 0.0], [6.0, 0.0], [9.0, 0.0]])
+    qd = np.repeat(base[None], 3, axis=0)
+    qd[2, 3] = [8.0, 0.0]  # sample 2: robots 2 and 3 are 2 m apart
+    obstacles = np.array([[20.0, 20.0], [3.0, -2.0]])
+    qd[1, 1] = [3.0, -0.5]  # sample 1: robot 1 is 1.5 m from obstacle 1
+    r = eq26(0.1, qd, 0.9)
+    assert r.message.endswith("= 0.55 m (sample 2, pair (2, 3))") and r.margin == pytest.approx(0.45)
+    r = eq27(0.1, qd, obstacles, 0.75)
+    assert r.message.endswith("= 0.75 m (sample 1, robot 1, obstacle 1)") and r.margin == pytest.approx(0.65)
+
+
+def test_eq28_flags_an_empty_terminal_set_exactly_when_the_bound_is_negative():
+    """The note "terminal set is empty" appears iff min of Eqs. (26)-(27) < 0, with that bound in it, whatever gamma."""
+    note = "the desired paths violate Eq. (5) or (6), the terminal set is empty"
+    pair = lambda d: np.array([[0.0, 0.0], [d, 0.0]])  # noqa: E731  bound (d - 0.9) / 2
+    for d, gamma in ((1.1, 0.3), (0.9, 0.0), (0.9, 0.2), (2.9, 0.2)):  # bounds 0.1, 0 (terminal set {0}), 0, 1
+        r = eq28(gamma, pair(d), None, 0.9, 0.75)
+        assert note not in r.message and r.message.startswith("Eq. (28): Eq. (26): ")
+    r = eq28(0.1, pair(0.4), None, 0.9, 0.75)  # bound -0.25
+    assert r.message.startswith("Eq. (28): Eq. (26): ")
+    assert r.message.endswith(f"; the bound -0.25 m is negative: {note}") and r.margin == pytest.approx(-0.35)
+
+
+def test_eq29_notes_the_all_sigma_limit_from_tau_equal_to_ln_2L_minus_1_over_2L():
+    """From tau = ln(2L - 1)/(2L) (0.147222 s for L = 10) on, Eq. (29) no longer covers every sigma: the message says so."""
+    limit = math.log(2 * 10.0 - 1) / (2 * 10.0)
+    note = ("; note tau >= ln(2L - 1)/(2L) = 0.147222 s: the appendix's bracket is positive for small sigma whatever mu"
+            " (see max_delay_all_sigma)")
+    for tau in (limit, 0.152):
+        r = eq29(1.0, LAM, 1.0, DELTA, tau)
+        assert r.message.startswith("Eq. (29): mu = 1 > ") and r.message.endswith(note)
+    for tau in (0.147, TAU, 0.0):
+        assert "note" not in eq29(1.0, LAM, 1.0, DELTA, tau).message
+
+
+def test_mu_refusal_names_the_eq15_limit_or_nan_when_no_delta_works():
+    with pytest.raises(ConditionError, match=r"\(Eq. \(15\) fails too: expected delta < 0.149661 s\)"):
+        mu_lower_bound(LAM, 1.0, 0.16, 0.0)
+    with pytest.raises(ConditionError, match=r"\(Eq. \(15\) fails too: expected delta < 0.320808 s\)"):
+        mu_lower_bound(-1.5, 1.0, 0.5, 0.0)  # acosh(1.5) / 3
+    for lam_norm in (1.0, 0.8):  # no delta satisfies Eq. (15): the limit is not a number
+        with pytest.raises(ConditionError, match=r"tau: Eq. \(29\) cannot be met.*expected delta < nan s\)"):
+            mu_lower_bound(-lam_norm, 1.0, DELTA, 0.0)
+
+
+def test_eq15_and_eq29_limits_at_the_edges_lambda_norm_one_and_e_to_the_2L_delta_equal_2L():
+    """||Lambda|| = 1: no delta satisfies Eq. (15) (cosh(2 delta) > 1), so there is no largest one.  At
+    e^{2 L delta} = 2L the largest delay of Eq. (29) is delta + ln(0) / (2L) = -inf: no delay is allowed."""
+    with pytest.raises(ConditionError, match=r"lam: Eq. \(15\) needs \|\|Lambda\|\| > 1"):
+        max_sampling_interval(-1.0)
+    lam_norm = 2.0
+    delta = math.log(2.0 * lam_norm) / (2.0 * lam_norm)
+    assert 2.0 * lam_norm * delta == math.log(2.0 * lam_norm)  # exactly on the edge in floating point
+    with pytest.raises(ConditionError, match=r"delta: Eq. \(29\) has no solution for any tau >= 0"):
+        max_delay(-lam_norm, delta)
+
+
+def test_largest_delay_is_refused_where_it_is_exactly_zero():
+    """Where delta + ln(2L - e^{2L delta}) / (2L) is exactly 0 (on the Eq. (15) edge, B(delta, 0) = 1) the supremum
+    of the admissible delays is 0, so no tau >= 0 is admissible: refused, not returned.  The point (L, delta) was
+    found by bisection on the printed formula."""
+    lam_norm, delta = 1.5035258814703676, 0.32110210324757765
+    assert delta + math.log(2 * lam_norm - math.exp(2 * lam_norm * delta)) / (2 * lam_norm) == 0.0
+    assert lhs15(lam_norm, delta) == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ConditionError, match=r"delta: Eq. \(29\) has no solution for any tau >= 0"):
+        max_delay(-lam_norm, delta)
+
+
+def test_largest_delay_refusal_names_the_eq15_limit_or_nan_when_no_delta_works():
+    with pytest.raises(ConditionError, match=r"expected delta < 0.149661 s for \|\|Lambda\|\| = 10 1/s"):
+        max_delay(LAM, 0.16)
+    with pytest.raises(ConditionError, match=r"expected delta < 0.320808 s for \|\|Lambda\|\| = 1.5 1/s"):
+        max_delay(-1.5, 0.5)
+    for lam_norm in (1.0, 0.8):
+        with pytest.raises(ConditionError, match=r"delta: Eq. \(29\) has no solution.*expected delta < nan s"):
+            max_delay(-lam_norm, DELTA)
+
+
+def test_scalar_lambda_fixes_no_number_of_robots_for_Q():
+    """lam = -10 (a scalar, Lambda = -10 I of any size) accepts Q of any size: lambda_max(Q) is what counts."""
+    one = mu_lower_bound(LAM, 1.0, DELTA, TAU)
+    for Q in (np.eye(6), 2.0 * np.eye(3)):
+        assert mu_lower_bound(LAM, Q, DELTA, TAU) == pytest.approx(q_lambda_max(Q) * one, rel=1e-14)
+        assert mu_lower_bound_appendix(LAM, Q, DELTA, TAU) == pytest.approx(q_lambda_max(Q) * mu_lower_bound_appendix(LAM, 1.0, DELTA, TAU))
+        assert descent_coefficient(1.0, LAM, Q, DELTA, TAU) == pytest.approx(bracket(1.0, q_lambda_max(Q), 10.0, DELTA, TAU))
+        assert eq29(2 * one * q_lambda_max(Q), LAM, Q, DELTA, TAU).holds
+
+
+def test_appendix_bound_overflows_to_inf_without_raising():
+    """B = e^{2 L sigma} / (2L) (1 + ...) beyond the largest float is inf, not an OverflowError, up to e^710 and beyond."""
+    for log_B in (709.9, 720.0):
+        sigma = (log_B + math.log(20.0)) / 20.0  # L = 10, tau = 0: B ~ e^{20 sigma} / 20
+        assert appendix_integral_bound(LAM, sigma, 0.0) == math.inf
+    assert math.isfinite(appendix_integral_bound(LAM, (700.0 + math.log(20.0)) / 20.0, 0.0))
+
+
+def test_lambda_max_of_Q_below_one_and_of_a_singular_Q():
+    assert q_lambda_max(np.diag([0.5, 0.25])) == 0.5
+    assert q_lambda_max(0.3) == 0.3
+    assert q_lambda_max(np.diag([0.0, 2.0])) == 2.0  # positive semi-definite: a zero eigenvalue is allowed
+    assert q_lambda_max(np.zeros((2, 2))) == 0.0
+
+
+def test_symmetry_and_definiteness_of_Q_are_checked_relative_to_its_size():
+    """Rounding-level asymmetry or a rounding-level negative eigenvalue of a large Q is accepted; a visible one
+    (1e-9 on a Q of order 1) is refused."""
+    big = 1e4 * np.array([[2.0, 1.0], [1.0, 2.0]])
+    big[0, 1] += 1e-10
+    assert q_lambda_max(big) == pytest.approx(3e4)
+    assert q_lambda_max(1e4 * np.diag([-1e-14, 1.0])) == pytest.approx(1e4)
+    with pytest.raises(ParameterError, match="Q: expected a symmetric matrix"):
+        q_lambda_max([[1.0, 1e-9], [0.0, 1.0]])
+    with pytest.raises(ParameterError, match="Q: expected positive semi-definite"):
+        q_lambda_max(np.diag([-1e-9, 1.0]))
+
+
+_Q2 = np.eye(4)
+
+
+@pytest.mark.parametrize(
+    "call, exc, words",
+    [
+        (lambda: appendix_integral_bound(LAM, -0.01, TAU), ParameterError, ["sigma: expected >= 0 [s]", "-0.01"]),
+        (lambda: appendix_integral_bound(LAM, DELTA, -0.01), ParameterError, ["tau: expected >= 0 [s]", "-0.01"]),
+        (lambda: eq15(LAM, 0.0), ParameterError, ["delta: expected > 0 [s]", "0.0"]),
+        (lambda: max_delay(LAM, -0.01), ParameterError, ["delta: expected > 0 [s]", "-0.01"]),
+        (lambda: mu_lower_bound(LAM, 1.0, -0.01, TAU), ParameterError, ["delta: expected > 0 [s]", "-0.01"]),
+        (lambda: mu_lower_bound(LAM, 1.0, DELTA, -0.02), ParameterError, ["tau: expected >= 0 [s]", "-0.02"]),
+        (lambda: mu_lower_bound_appendix(LAM, 1.0, -0.01, TAU), ParameterError, ["delta: expected > 0 [s]", "-0.01"]),
+        (lambda: mu_lower_bound_appendix(LAM, 1.0, DELTA, -0.02), ParameterError, ["tau: expected >= 0 [s]", "-0.02"]),
+        (lambda: mu_lower_bound_appendix([-10.0, -10.0], np.eye(3), DELTA, TAU), ShapeError, ["Q: expected shape (4, 4)", "(3, 3)"]),
+        (lambda: descent_coefficient(1.0, [-10.0, -10.0], np.eye(3), DELTA, TAU), ShapeError, ["Q: expected shape (4, 4)", "(3, 3)"]),
+        (lambda: descent_coefficient(1.0, LAM, 1.0, -0.01, TAU), ParameterError, ["sigma: expected >= 0 [s]", "-0.01"]),
+        (lambda: descent_coefficient(math.nan, LAM, 1.0, DELTA, TAU), NonFiniteError, ["mu: expected finite"]),
+        (lambda: descent_coefficient([1.0, 2.0], LAM, 1.0, DELTA, TAU), ShapeError, ["mu: expected shape ()", "(2,)"]),
+        (lambda: eq29(math.nan, LAM, 1.0, DELTA, TAU), NonFiniteError, ["mu: expected finite"]),
+        (lambda: eq29([1.0, 2.0], LAM, 1.0, DELTA, TAU), ShapeError, ["mu: expected shape ()", "(2,)"]),
+        (lambda: q_lambda_max(math.nan), NonFiniteError, ["Q: expected finite"]),
+        (lambda: q_lambda_max(-1.0), ParameterError, ["Q: expected >= 0", "-1.0"]),
+        (lambda: q_lambda_max(np.zeros((2, 3))), ShapeError, ["Q: expected a scalar or a square (2N, 2N) matrix", "(2, 3)"]),
+        (lambda: q_lambda_max(np.zeros(3)), ShapeError, ["Q: expected a scalar or a square (2N, 2N) matrix", "(3,)"]),
+        (lambda: q_lambda_max([[1.0, 0.5], [0.0, 1.0]]), ParameterError, ["Q: expected a symmetric matrix", "max |Q - Q^T| = 0.5"]),
+        (lambda: q_lambda_max([[1.0, 0.0], [0.0, -1.0]]), ParameterError, ["Q: expected positive semi-definite", "smallest eigenvalue -1"]),
+        (lambda: eq26(-0.1, np.zeros((2, 2)), 0.9), ParameterError, ["gamma: expected >= 0 [m]", "-0.1"]),
+        (lambda: eq27(-0.1, np.zeros((2, 2)), [[1.0, 1.0]], 0.75), ParameterError, ["gamma: expected >= 0 [m]", "-0.1"]),
+        (lambda: eq28(-0.1, np.zeros((2, 2)), [[1.0, 1.0]], 0.9, 0.75), ParameterError, ["gamma: expected >= 0 [m]", "-0.1"]),
+    ],
+)
+def test_refusals_name_the_argument_its_unit_and_the_value_found(call, exc, words):
+    with pytest.raises(exc) as info:
+        call()
+    for w in words:
+        assert w in str(info.value), (w, str(info.value))
+    if ": expected" in words[0]:  # the message starts with the argument's name
+        assert str(info.value).startswith(words[0].split(": expected")[0] + ": "), str(info.value)
+
+
 # ---------------------------------------------------------------- validation script smoke test
 
 

@@ -155,6 +155,33 @@ def test_obstacle_rows_at_given_ticks_are_obstacle_constraint_and_its_chain_rule
     np.testing.assert_array_equal(obstacle_rows(qd + e, obs, 0.5, pairs=pairs), full[:, i, k])
 
 
+@given(formations(max_n=3, samples=3), obstacle_sets(), st.data())
+def test_rows_with_their_jacobian_are_the_rows_without_it_for_every_selection(f, obs, data):
+    """Asking for the Jacobian never changes the rows: every robot-obstacle combination, held pairs at every tick,
+    and every pair at every tick; each Jacobian is the gradient in E times S (chain rule, Eqs. (19), (23), (24))."""
+    e, qd = f
+    assume(len(obs) > 0)
+    obs = np.asarray(obs, float)
+    n = e.shape[1]
+    S = data.draw(arrays(float, e.shape + (2,), elements=st.floats(-2, 2)))
+    q = qd + e
+    full = obstacle_constraint(e, qd, obs, 0.5)
+    full_grad = obstacle_constraint_gradient(e, qd, obs)  # (T, N, n, N, 2)
+    g, jac = obstacle_rows(q, obs, 0.5, S=S)
+    np.testing.assert_array_equal(g, full)
+    np.testing.assert_allclose(jac, np.einsum("tiomk,tmkq->tioq", full_grad, S), rtol=1e-12, atol=1e-12)
+    _, i = data.draw(picked_rows(n))
+    k = np.array(data.draw(st.lists(st.integers(0, len(obs) - 1), min_size=len(i), max_size=len(i))))
+    g, jac = obstacle_rows(q, obs, 0.5, pairs=np.column_stack([i, k]), S=S)
+    np.testing.assert_array_equal(g, full[:, i, k])
+    np.testing.assert_allclose(jac, np.einsum("trmk,tmkq->trq", full_grad[:, i, k], S), rtol=1e-12, atol=1e-12)
+    if n >= 2:
+        g, jac = pair_rows(q, pair_indices(n), 0.9, S=S)
+        np.testing.assert_array_equal(g, pair_constraint(e, qd, 0.9))
+        grad = pair_constraint_gradient(e, qd)  # (T, P, N, 2)
+        np.testing.assert_allclose(jac, np.einsum("tpmk,tmkq->tpq", grad, S), rtol=1e-12, atol=1e-12)
+
+
 @given(arrays(float, (4, 3, 2), elements=coord), st.floats(0, 3), arrays(float, (4, 3, 2, 2), elements=st.floats(-2, 2)))
 def test_terminal_rows_are_the_smooth_form_of_eq25_with_the_sign_of_terminal_constraint(E, gamma, S):
     """gamma^2 - ||E||^2 = (gamma - ||E||)(gamma + ||E||); Jacobian -2 E^T S."""
@@ -301,3 +328,85 @@ def test_bad_inputs_are_rejected_naming_the_argument():
         obstacle_distance(qd, [[np.nan, 0.0]])
     with pytest.raises(ParameterError, match="gamma: expected >= 0"):
         terminal_constraint(qd, -0.1)
+
+
+_QD = np.zeros((3, 2))
+
+
+@pytest.mark.parametrize(
+    "call, exc, words",
+    [
+        (lambda: pair_constraint([[np.nan, 0.0]] * 3, _QD, 0.9), NonFiniteError, ["E: expected finite"]),
+        (lambda: pair_constraint(_QD, [[np.inf, 0.0]] * 3, 0.9), NonFiniteError, ["qd: expected finite"]),
+        (lambda: pair_constraint(np.zeros((3, 3)), np.zeros((3, 3)), 0.9), ShapeError, ["qd: expected shape (N, 2) or (samples, N, 2)", "(3, 3)"]),
+        (lambda: pair_constraint(np.zeros((3, 3)), _QD, 0.9), ShapeError,
+         ["E: expected shape (3, 2), (6,) or (samples, 3, 2) to match qd, got shape (3, 3)"]),
+        (lambda: pair_constraint(np.zeros((2, 3, 2)), np.zeros((4, 3, 2)), 0.9), ShapeError,
+         ["E, qd: expected the same number of samples, got 2 and 4"]),
+        (lambda: pair_constraint(_QD, _QD, 0.0), ParameterError, ["Rc1: expected > 0 [m]", "0.0"]),
+        (lambda: obstacle_constraint(_QD, _QD, [[1.0, 1.0]], -0.5), ParameterError, ["Rc2: expected > 0 [m]", "-0.5"]),
+        (lambda: terminal_constraint(_QD, -0.1), ParameterError, ["gamma: expected >= 0 [m]", "-0.1"]),
+        (lambda: terminal_constraint([np.nan, 0.0], 0.5), NonFiniteError, ["E: expected finite"]),
+        (lambda: terminal_constraint(np.zeros((2, 3)), 0.5), ShapeError, ["E: expected shape (2N,), (N, 2) or (samples, N, 2)", "(2, 3)"]),
+        (lambda: terminal_constraint(np.zeros((2, 2, 2, 2)), 0.5), ShapeError, ["E: expected shape (2N,), (N, 2) or (samples, N, 2)", "(2, 2, 2, 2)"]),
+        (lambda: terminal_constraint_gradient([np.nan, 0.0]), NonFiniteError, ["E: expected finite"]),
+        (lambda: terminal_constraint_gradient(np.zeros((2, 3))), ShapeError, ["E: expected shape (2N,), (N, 2) or (samples, N, 2)"]),
+    ],
+)
+def test_refusals_name_the_argument_its_unit_and_the_value_found(call, exc, words):
+    with pytest.raises(exc) as info:
+        call()
+    for w in words:
+        assert w in str(info.value), (w, str(info.value))
+    if ": expected" in words[0]:  # the message starts with the argument's name
+        assert str(info.value).startswith(words[0].split(": expected")[0] + ": "), str(info.value)
+
+
+def test_eq25_terminal_constraint_of_one_error_is_a_float_and_of_samples_an_array():
+    e = np.array([[0.3, 0.4], [0.0, 0.0]])
+    g = terminal_constraint(e, 1.0)
+    assert type(g) is float and g == pytest.approx(0.5)
+    assert type(terminal_constraint(e.reshape(-1), 1.0)) is float
+    out = terminal_constraint(np.stack([e, 2 * e]), 1.0)
+    assert isinstance(out, np.ndarray) and out.shape == (2,)
+
+
+@given(arrays(float, (4, 3, 2), elements=coord))
+def test_eq25_terminal_gradient_over_samples_is_the_gradient_of_each_sample(E):
+    """terminal_constraint_gradient of (samples, N, 2) errors: -E / ||E||_2 sample by sample."""
+    grad = terminal_constraint_gradient(E)
+    assert grad.shape == E.shape
+    for s in range(E.shape[0]):
+        np.testing.assert_array_equal(grad[s], terminal_constraint_gradient(E[s]))
+        nrm = np.linalg.norm(E[s])
+        np.testing.assert_allclose(grad[s], -E[s] / nrm if nrm > 0 else 0.0, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "call, exc, words",
+    [
+        (lambda: pair_gamma_terms([[np.nan, 0.0]], 0.9), NonFiniteError, ["qd: expected finite"]),
+        (lambda: pair_gamma_terms(np.zeros((2, 2, 3)), 0.9), ShapeError, ["qd: expected shape (N, 2) or (samples, N, 2)", "(2, 2, 3)"]),
+        (lambda: pair_gamma_terms(np.zeros((1, 2, 2, 2)), 0.9), ShapeError, ["qd: expected shape (N, 2) or (samples, N, 2)", "(1, 2, 2, 2)"]),
+        (lambda: pair_gamma_terms(_QD, -0.9), ParameterError, ["Rc1: expected > 0 [m]", "-0.9"]),
+        (lambda: obstacle_gamma_terms(_QD, [[1.0, 1.0]], 0.0), ParameterError, ["Rc2: expected > 0 [m]", "0.0"]),
+        (lambda: gamma_bound(_QD, [[1.0, 1.0]], 0.9, 0.75, mask=np.ones((2, 1), bool)), ShapeError,
+         ["mask: expected shape (3, 1) (robots, obstacles), got shape (2, 1)"]),
+    ],
+)
+def test_eq28_refusals_name_the_argument_its_unit_and_the_value_found(call, exc, words):
+    with pytest.raises(exc) as info:
+        call()
+    for w in words:
+        assert w in str(info.value), (w, str(info.value))
+    if ": expected" in words[0]:  # the message starts with the argument's name
+        assert str(info.value).startswith(words[0].split(": expected")[0] + ": "), str(info.value)
+
+
+def test_eq28_mask_of_zeros_and_ones_is_read_as_booleans():
+    """A 0/1 mask holds exactly the robots its ones name (the MPC's mask of sensed obstacles, Eq. (27))."""
+    qd = np.array([[0.0, 0.0], [10.0, 0.0]])
+    obstacles = [[0.0, 1.0], [10.0, 5.0]]  # robot 0 is 1 m from obstacle 0, robot 1 is 5 m from obstacle 1
+    ints = np.array([[0, 0], [0, 1]])
+    assert gamma_bound(qd, obstacles, 0.9, 0.75, mask=ints) == gamma_bound(qd, obstacles, 0.9, 0.75, mask=ints.astype(bool))
+    assert gamma_bound(qd, obstacles, 0.9, 0.75, mask=ints) == pytest.approx(4.25)  # only robot 1 - obstacle 1 held

@@ -183,38 +183,116 @@ def test_remark1_zero_delay_zero_gain_reduces_to_eq11_decay():
     np.testing.assert_allclose(E, np.exp(lam[None, :, None] * t[:, None, None]) * e0[None], rtol=1e-12)
 
 
+_M2 = zoh_discretize(-10.0, 0.01, 0.02, 2)  # N = 2, m = 2
+_H1, _K2, _U2 = np.zeros((1, 2, 2)), np.zeros((2, 2)), np.zeros((3, 2, 2))
+
+
 @pytest.mark.parametrize(
     "call, exc, words",
     [
-        (lambda: zoh_discretize(-10.0, 0.0, 0.02, 3), ParameterError, ["delta", "> 0", "0.0"]),
-        (lambda: zoh_discretize(-10.0, -0.01, 0.02, 3), ParameterError, ["delta", "-0.01"]),
-        (lambda: zoh_discretize(-10.0, 0.01, -0.02, 3), ParameterError, ["tau_ca_bar", ">= 0", "-0.02"]),
+        (lambda: zoh_discretize(-10.0, 0.0, 0.02, 3), ParameterError, ["delta: expected > 0 [s]", "0.0"]),
+        (lambda: zoh_discretize(-10.0, -0.01, 0.02, 3), ParameterError, ["delta: expected > 0 [s]", "-0.01"]),
+        (lambda: zoh_discretize(-10.0, 0.01, -0.02, 3), ParameterError, ["tau_ca_bar: expected >= 0 [s]", "-0.02"]),
         (lambda: zoh_discretize(1.0, 0.01, 0.02, 3), UnstableLambdaError, ["lam", "< 0", "1"]),
         (lambda: zoh_discretize(np.nan, 0.01, 0.02, 3), NonFiniteError, ["lam"]),
-        (lambda: gain_matrix(np.zeros(3), np.zeros((2, 2))), ShapeError, ["k", "(3, 3)", "(2, 2)"]),
-        (lambda: gain_matrix(np.array([1.0, np.inf]), np.zeros((2, 2))), NonFiniteError, ["alpha"]),
-        (lambda: gains_from_matrix(np.zeros((2, 3))), ShapeError, ["K", "square", "(2, 3)"]),
-        (lambda: stack_errors(np.zeros((3, 3))), ShapeError, ["e", "(N, 2)", "(3, 3)"]),
-        (lambda: unstack_errors(np.zeros(5)), ShapeError, ["E", "even", "5"]),
+        (lambda: gain_matrix(np.zeros(3), np.zeros((2, 2))), ShapeError, ["k: expected shape (3, 3)", "(2, 2)"]),
+        (lambda: gain_matrix(np.array([1.0, np.inf]), np.zeros((2, 2))), NonFiniteError, ["alpha: expected finite"]),
+        (lambda: gain_matrix(np.zeros((2, 2)), np.zeros((2, 2))), ShapeError, ["alpha: expected shape (N,)", "(2, 2)"]),
+        (lambda: gains_from_matrix(np.zeros((2, 3))), ShapeError, ["K: expected a square", "(2, 3)"]),
+        (lambda: gains_from_matrix(np.zeros(3)), ShapeError, ["K: expected shape (N, N)", "(3,)"]),
+        (lambda: gains_from_matrix([[0.0, np.nan], [0.0, 0.0]]), NonFiniteError, ["K: expected finite"]),
+        (lambda: stack_errors(np.zeros((3, 3))), ShapeError, ["e: expected shape (N, 2)", "(3, 3)"]),
+        (lambda: unstack_errors(np.zeros(5)), ShapeError, ["E: expected a stacked error of even length", "5"]),
+        (lambda: unstack_errors(np.zeros((2, 2))), ShapeError, ["E: expected shape (N,)", "(2, 2)"]),
+        (lambda: tracking_errors(np.zeros((3, 2)), np.zeros((2, 2))), ShapeError, ["q, qd: expected equal shapes", "(3, 2)", "(2, 2)"]),
+        (lambda: tracking_errors(np.zeros((2, 3)), np.zeros((2, 3))), ShapeError, ["q, qd: expected equal shapes (..., N, 2)"]),
+        (lambda: tracking_errors([[np.nan, 0.0]], [[0.0, 0.0]]), NonFiniteError, ["q: expected finite"]),
+        (lambda: tracking_errors([[0.0, 0.0]], [[np.inf, 0.0]]), NonFiniteError, ["qd: expected finite"]),
         (lambda: pair_selector(1, 1, 3), ParameterError, ["i != j"]),
-        (lambda: robot_selector(3, 3), ParameterError, ["i", "0..2", "3"]),
-        (
-            lambda: predict(zoh_discretize(-10.0, 0.01, 0.02, 2), np.zeros((1, 2, 2)), np.zeros((2, 2)), np.zeros((3, 2, 2)), m_meas=2),
-            ShapeError,
-            ["E_hist", "3 rows"],
-        ),
+        (lambda: pair_selector(3, 0, 3), ParameterError, ["i: expected a robot index in 0..2", "3"]),
+        (lambda: pair_selector(0, 3, 3), ParameterError, ["j: expected a robot index in 0..2", "3"]),
+        (lambda: pair_selector(1.5, 0, 3), ParameterError, ["i: expected a robot index in 0..2", "1.5"]),
+        (lambda: robot_selector(3, 3), ParameterError, ["i: expected a robot index in 0..2", "3"]),
+        (lambda: robot_selector(0, 2.5), ParameterError, ["n: expected a number of robots >= 1", "2.5"]),
+        (lambda: robot_selector(0, 0), ParameterError, ["n: expected a number of robots >= 1", "0"]),
+        (lambda: error_rate(np.zeros(3), np.zeros(3), np.zeros((1, 1)), -1.0), ShapeError, ["E: expected a stacked error of even length", "3"]),
+        (lambda: error_rate(np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), -1.0), ShapeError, ["E: expected shape (N, 2) or (2N,)", "(3, 3)"]),
+        (lambda: error_rate(np.zeros((2, 2, 2)), np.zeros((2, 2, 2)), np.zeros((2, 2)), -1.0), ShapeError, ["E: expected shape (N, 2) or (2N,)"]),
+        (lambda: error_rate([[np.nan, 0.0]], [[0.0, 0.0]], [[0.0]], -1.0), NonFiniteError, ["E: expected finite"]),
+        (lambda: error_rate([[0.0, 0.0]], [[np.nan, 0.0]], [[0.0]], -1.0), NonFiniteError, ["E_delayed: expected finite"]),
+        (lambda: error_rate(np.zeros((2, 2)), np.zeros((3, 2)), np.zeros((2, 2)), -1.0), ShapeError, ["E_delayed: expected shape (2, 2) like E", "(3, 2)"]),
+        (lambda: error_rate(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((2, 2)), -1.0), ShapeError, ["K: expected shape (3, 3)", "(2, 2)"]),
+        (lambda: error_rate(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 3)), [-1.0, -2.0]), ShapeError, ["lam: expected 3 diagonal entries", "2"]),
+        (lambda: predict("not a model", _H1, _K2, _U2), ShapeError, ["model: expected a DiscreteDelayModel", "got str"]),
+        (lambda: predict(_M2, np.zeros((1, 3, 2)), _K2, _U2), ShapeError, ["E_hist: expected shape (N, 2, 2)", "(1, 3, 2)"]),
+        (lambda: predict(_M2, _H1, np.full((2, 2), np.nan), _U2), NonFiniteError, ["K_seq: expected finite"]),
+        (lambda: predict(_M2, _H1, np.zeros((4, 3, 3)), _U2), ShapeError, ["K_seq: expected shape (H, 2, 2) or (2, 2)", "(4, 3, 3)"]),
+        (lambda: predict(_M2, _H1, np.zeros((4, 2)), _U2), ShapeError, ["K_seq: expected shape (H, 2, 2) or (2, 2)", "(4, 2)"]),
+        (lambda: predict(_M2, _H1, _K2, np.zeros((3, 3, 2))), ShapeError, ["u_hist: expected shape (N, 2, 2)", "(3, 3, 2)"]),
+        (lambda: predict(_M2, _H1, _K2, _U2, m_meas=0.5), ParameterError, ["m_meas: expected an integer >= 0 [ticks]", "0.5"]),
+        (lambda: predict(_M2, _H1, _K2, _U2, m_meas=-1), ParameterError, ["m_meas: expected an integer >= 0 [ticks]", "-1"]),
+        (lambda: predict(_M2, _H1, _K2, _U2, m_meas=2), ShapeError, ["E_hist: expected at least m_meas + 1 = 3 rows", "got 1"]),
     ],
 )
 def test_bad_input_names_argument_and_expected_value(call, exc, words):
+    """A refusal starts with the argument's name and states what was expected and what was found."""
     with pytest.raises(exc) as info:
         call()
     for w in words:
         assert w in str(info.value), (w, str(info.value))
+    if ": expected" in words[0]:  # the message starts with the argument's name
+        assert str(info.value).startswith(words[0].split(": expected")[0] + ": "), str(info.value)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_eq13_rhs_keeps_the_form_of_E_for_any_number_of_robots(n):
+    """error_rate returns (N, 2) for (N, 2) errors and (2N,) for the stacked E of Eq. (12), with the same numbers."""
+    rng = np.random.default_rng(n)
+    e, ed, K = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)), rng.normal(size=(n, n))
+    lam = -rng.uniform(1.0, 5.0, n)
+    rate = error_rate(e, ed, K, lam)
+    assert rate.shape == (n, 2)
+    np.testing.assert_allclose(rate, K @ ed + lam[:, None] * e, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(error_rate(e.reshape(-1), ed.reshape(-1), K, lam), rate.reshape(-1))
+
+
+def test_eq8_gain_form_of_tracking_errors_over_samples():
+    """tracking_errors takes (samples, N, 2) positions as well: e = q - q_d sample by sample."""
+    rng = np.random.default_rng(2)
+    q, qd = rng.normal(size=(5, 3, 2)), rng.normal(size=(5, 3, 2))
+    np.testing.assert_array_equal(tracking_errors(q, qd), q - qd)
+
+
+def test_remark1_inputs_before_the_given_history_count_as_zero():
+    """u_hist shorter than m + 1 rows: the missing older inputs are zero (no input before the loop started).
+
+    Short horizon (H = 3 < m + 1 + 1) so a tick-indexed buffer read at a negative tick would meet inputs computed
+    inside the horizon instead of zero.
+    """
+    model = zoh_discretize(-10.0, 0.01, 0.025, 2)  # m = 2, eps = 5 ms: G1 != 0
+    assert model.m == 2 and model.G1[0] > 0
+    rng = np.random.default_rng(5)
+    E_hist, K = rng.normal(size=(1, 2, 2)), rng.normal(scale=5.0, size=(3, 2, 2))
+    zeros = np.zeros((model.m + 1, 2, 2))
+    for rows in (0, 1, 2):
+        E, u = predict(model, E_hist, K, zeros[:rows])
+        E_ref, u_ref = predict(model, E_hist, K, zeros)
+        np.testing.assert_array_equal(E, E_ref)
+        np.testing.assert_array_equal(u, u_ref)
+    # the recursion written out, every input before tick 0 zero: u[n] = K_n E[n], E[n+1] = Ad E[n] + G0 u[n-2] + G1 u[n-3]
+    Ad, G0, G1 = model.Ad[:, None], model.G0[:, None], model.G1[:, None]
+    ref, inputs = [E_hist[0]], []
+    for n in range(3):
+        inputs.append(K[n] @ ref[n])
+        old = [inputs[t] if t >= 0 else np.zeros((2, 2)) for t in (n - 2, n - 3)]
+        ref.append(Ad * ref[n] + G0 * old[0] + G1 * old[1])
+    np.testing.assert_allclose(E, np.array(ref), rtol=1e-14, atol=1e-15)
 
 
 def test_discrete_model_is_a_frozen_record():
     model = zoh_discretize(-10.0, 0.01, 0.025, 3)
     assert isinstance(model, DiscreteDelayModel) and model.n_robots == 3 and model.m == 2
     np.testing.assert_allclose(model.eps, 0.005)
+    assert (model.delta, model.tau_ca_bar) == (0.01, 0.025)  # the interval and the delay it was built for
     with pytest.raises(Exception):
         model.delta = 1.0

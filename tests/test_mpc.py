@@ -13,7 +13,7 @@ from hypothesis.extra.numpy import arrays
 import reference.mpc.controller as controller_mod
 from reference import ConditionError, ParameterError, ScenarioError
 from reference.assemble import build_planner, run_scenario
-from reference.conditions import eq29
+from reference.conditions import eq29, mu_lower_bound
 from reference.constraints import (
     gamma_bound,
     obstacle_constraint,
@@ -24,8 +24,9 @@ from reference.constraints import (
     terminal_constraint_gradient,
 )
 from reference.error_dynamics import predict, zoh_discretize
-from reference.interfaces import ControlContext
+from reference.interfaces import ControlContext, Observation
 from reference.mpc import (
+    BANDED_MAX_ROBOTS,
     PAPER,
     MPCController,
     MPCOptions,
@@ -111,6 +112,73 @@ def test_remark1_sensitivities_match_finite_differences(seed, method):
     fd = (pr.run(tp, E_hist, u_hist).E - pr.run(tm, E_hist, u_hist).E) / (2 * h)
     # central difference error O(h^2 * |d3E|): E is polynomial of low degree in one parameter
     np.testing.assert_allclose(S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
+
+
+def _methods_agree_with_predict_and_finite_differences(model, mm, bt, params, seed=0):
+    """Both methods: E and U are error_dynamics.predict's, the sensitivities agree with each other and with central
+    differences of E (E is affine in each single theta_p)."""
+    rng = np.random.default_rng(seed)
+    n, H = model.n_robots, len(bt)
+    theta = rng.normal(scale=3.0, size=len(params))
+    E_hist = rng.normal(size=(mm + 1, n, 2))
+    u_hist = rng.normal(size=(model.m + 1, n, 2))
+    preds = [Predictor(model, mm, H, bt, params, method=m) for m in METHODS]
+    K_seq = preds[0].gains(theta)[np.maximum(bt, 0)] * (np.asarray(bt) >= 0)[:, None, None]
+    E_ref, u_ref = predict(model, E_hist, K_seq, u_hist, m_meas=mm)
+    out = [p.run(theta, E_hist, u_hist) for p in preds]
+    for o in out:
+        np.testing.assert_allclose(o.E, E_ref, atol=1e-12)
+        np.testing.assert_allclose(o.U, u_ref, atol=1e-12)
+    np.testing.assert_allclose(out[0].S, out[1].S, atol=1e-12)
+    h = 1e-6
+    for p in range(len(params)):
+        tp, tm = theta.copy(), theta.copy()
+        tp[p] += h
+        tm[p] -= h
+        fd = (preds[0].run(tp, E_hist, u_hist).E - preds[0].run(tm, E_hist, u_hist).E) / (2 * h)
+        np.testing.assert_allclose(out[1].S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
+
+
+def test_remark1_both_predictor_methods_for_a_single_robot():
+    """N = 1 (one gain per block, no coupling): the prediction and its sensitivities of both methods."""
+    model = zoh_discretize(-10.0, 0.01, 0.025, 1)
+    bt = np.arange(20) // 7
+    _methods_agree_with_predict_and_finite_differences(model, 2, bt, [(b, 0, 0) for b in range(3)])
+
+
+def test_remark1_sensitivities_without_delay_and_a_block_begun_on_the_last_tick():
+    """tau_ca_bar = 0 and m_meas = 0 (each input acts on the next tick): the first tick's input already moves E[1],
+    and a block whose only tick is the last one moves E[H]."""
+    model = zoh_discretize(np.array([-10.0, -6.0]), 0.01, 0.0, 2)
+    assert model.m == 0
+    bt = np.r_[np.zeros(9, int), 1]
+    params = [(b, i, j) for b in range(2) for i in range(2) for j in range(2)]
+    _methods_agree_with_predict_and_finite_differences(model, 0, bt, params, seed=1)
+    S = Predictor(model, 0, 10, bt, params, method="chunked").run(np.ones(8), np.ones((1, 2, 2)), np.zeros((1, 2, 2))).S
+    assert np.abs(S[1, :, :, :4]).max() > 0 and np.abs(S[10, :, :, 4:]).max() > 0 and not S[9, :, :, 4:].any()
+
+
+def test_remark1_banded_sensitivities_with_interleaved_parameter_blocks():
+    """Parameters listed block 0, block 1, block 0, ... (a block's columns not contiguous): same sensitivities."""
+    model = zoh_discretize(-8.0, 0.01, 0.025, 2)
+    bt = np.arange(24) // 8
+    params = [(b, i, j) for i in range(2) for j in range(2) for b in range(3)]
+    _methods_agree_with_predict_and_finite_differences(model, 1, bt, params, seed=2)
+
+
+def test_predictor_picks_banded_up_to_BANDED_MAX_ROBOTS_and_refuses_an_unknown_method():
+    for n, expected in ((1, "banded"), (BANDED_MAX_ROBOTS, "banded"), (BANDED_MAX_ROBOTS + 1, "chunked")):
+        model = zoh_discretize(-10.0, 0.01, 0.02, n)
+        assert Predictor(model, 1, 3, np.zeros(3, int), [(0, 0, 0)]).method == expected
+    with pytest.raises(ParameterError) as info:
+        Predictor(zoh_discretize(-10.0, 0.01, 0.02, 2), 1, 3, np.zeros(3, int), [], method="fast")
+    assert "method: expected 'banded' or 'chunked', got 'fast'" in str(info.value)
+
+
+def test_remark1_a_horizon_of_one_tick():
+    """H = 1 (Tp = delta, the shortest horizon the controller builds): E[0..1] by both methods."""
+    model = zoh_discretize(-10.0, 0.01, 0.0, 2)
+    _methods_agree_with_predict_and_finite_differences(model, 0, np.zeros(1, int), [(0, 0, 0), (0, 1, 0)])
 
 
 def test_predictor_refuses_an_empty_horizon():
@@ -257,6 +325,8 @@ def test_thinning_keeps_the_first_changeable_row_when_the_minimum_is_in_the_fixe
     vals = np.array([[0.05], [0.03], [0.04], [0.06], [0.07], [0.09]])
     assert {tuple(r) for r in _thin(vals, 0.08, 3, start=2).tolist()} == {(2, 0), (3, 0)}
     assert {tuple(r) for r in _thin(np.array([[np.nan], [0.5]]), 0.08, 3).tolist()} == {(0, 0)}  # NaN: kept
+    for stride in (1, 3):  # a value equal to prune is not near (vals < prune)
+        assert {tuple(r) for r in _thin(np.array([[0.08], [0.05], [0.08]]), 0.08, stride).tolist()} == {(1, 0)}
 
 
 def test_extend_selection_adds_every_violated_changeable_row_with_thinning():
@@ -274,6 +344,116 @@ def test_extend_selection_adds_every_violated_changeable_row_with_thinning():
     # selected values are recomputed for the new selection (no stale cache)
     assert prob.constraints(x_bad).size == prob.n_selected
     assert prob.constraints(x_bad).min() < 0
+
+
+def _still_problem(qd, obstacles=np.zeros((0, 4)), rc1=0.9, rc2=0.3, thin=3):
+    """A problem whose prediction is E = 0 for every gain (zero history, nothing in flight): its rows are those of
+    the desired positions ``qd`` (H + 1, N, 2), so a row's value, tick and sign are set by hand."""
+    n, H = qd.shape[1], qd.shape[0] - 1
+    pr, model, _ = _predictor(n, H, 10, 0.025, 0)  # m = 2: ticks 1, 2 (indices 0, 1) are fixed
+    mask = np.ones((n, len(obstacles)), bool)
+    prob = MPCProblem(pr, np.zeros((1, n, 2)), np.zeros((model.m + 1, n, 2)), qd, obstacles, mask, rc1, rc2, None,
+                      np.arange(H - 2, H + 1), 0.01, np.zeros(H + 1), np.zeros(pr.P), thin=thin)
+    return prob, np.zeros(pr.P)
+
+
+def test_extend_selection_adds_a_violated_row_from_the_first_changeable_tick_on_never_a_fixed_one():
+    """A row violated at a fixed tick (index 0, no gain can change it) and at the first changeable tick (index m):
+    only the latter is added; a repeated call with nothing new violated adds nothing and says so (False)."""
+    H = 12
+    qd = np.zeros((H + 1, 2, 2))
+    qd[:, 1, 0] = 2.0  # the pair 2 m apart ...
+    qd[1, 1, 0] = qd[3, 1, 0] = 0.8  # ... but 0.8 m < Rc1 at tick indices 0 and 2 (= m)
+    prob, x = _still_problem(qd)
+    m = prob.pred.m
+    assert m == 2
+    pair, _, _ = prob.full_rows(x)
+    assert {tuple(r) for r in np.argwhere(pair < 0).tolist()} == {(0, 0), (m, 0)}
+    prob.select(x, -1.0)  # nothing selected
+    assert prob.extend_selection(x, -0.5) is True
+    assert {tuple(r) for r in prob.sel_pair.tolist()} == {(m, 0)}
+    assert prob.extend_selection(x, -0.5) is False
+    assert prob.constraints(x).size == prob.n_selected == 1 and prob.constraints(x)[0] == pytest.approx(-0.1)
+
+
+def test_extend_selection_counts_only_negative_rows_as_violated():
+    """g >= 0 is satisfied (Eqs. (23)-(24)): a row exactly at Rc1 (g = 0) or 0.6 m above it adds nothing."""
+    H = 10
+    qd = np.zeros((H + 1, 3, 2))
+    qd[:, 0, 0], qd[:, 1, 0], qd[:, 2, 0] = 0.25, 1.0, 2.0  # Rc1 = 1: g = -0.25 (0, 1), 0.75 (0, 2), 0 exactly (1, 2)
+    prob, x = _still_problem(qd, rc1=1.0)
+    pair, _, _ = prob.full_rows(x)
+    assert np.all(pair[:, 0] == -0.25) and np.all(pair[:, 1] == 0.75) and np.all(pair[:, 2] == 0.0)
+    prob.select(x, -0.05)  # exactly the violated rows of the changeable ticks
+    assert {tuple(r) for r in prob.sel_pair.tolist()} == {(t, 0) for t in range(prob.pred.m, H)}
+    assert prob.extend_selection(x, -0.05) is False
+
+
+def test_extend_selection_adds_the_whole_near_active_set_unthinned_from_the_first_changeable_tick():
+    """After an infeasible solve every changeable row within ``prune`` is added, not thinned (``thin`` = 3)."""
+    H = 15
+    t = np.arange(H + 1)
+    qd = np.zeros((H + 1, 2, 2))
+    qd[:, 1, 0] = 1.0 + 0.01 * t  # g = 0.1 + 0.01 t, all within prune = 0.5
+    qd[5, 1, 0] = 0.85  # one violated row, tick index 4
+    prob, x = _still_problem(qd, thin=3)
+    m = prob.pred.m
+    prob.select(x, -1.0)
+    assert prob.extend_selection(x, 0.5) is True
+    assert {tuple(r) for r in prob.sel_pair.tolist()} == {(j, 0) for j in range(m, H)}
+
+
+def test_extend_selection_of_a_single_robot_adds_its_violated_obstacle_rows():
+    """N = 1 has no pair row: the obstacle rows are still checked and added."""
+    H = 8
+    qd = np.zeros((H + 1, 1, 2))
+    qd[:, 0, 0] = np.linspace(0.0, 1.0, H + 1)
+    rect = np.array([[0.6, -0.1, 0.8, 0.1]])  # the robot passes through it
+    prob, x = _still_problem(qd, obstacles=rect, rc2=0.05)
+    _, obst, _ = prob.full_rows(x)
+    violated = {tuple(r) for r in np.argwhere(obst < 0).tolist() if r[0] >= prob.pred.m}
+    assert violated
+    prob.select(x, -1.0)
+    assert prob.extend_selection(x, -1.0) is True
+    assert {tuple(r) for r in prob.sel_obs.tolist()} == violated
+
+
+def test_problem_counts_the_predictions_it_makes():
+    """n_eval (reported per tick) counts the predictions made: calls at the x last predicted reuse it."""
+    prob, x = _problem(0)
+    n0 = prob.n_eval
+    prob.objective_value(x)
+    prob.gradient(x)
+    prob.constraints(x)
+    assert prob.n_eval == n0  # x is the point select() predicted
+    fresh, y = _still_problem(np.zeros((6, 2, 2)))
+    assert fresh.n_eval == 0
+    fresh.objective_value(y)
+    fresh.violation(y)
+    fresh.objective_value(y + 1.0)
+    fresh.objective_value(y)
+    assert fresh.n_eval == 3
+
+
+def test_selected_rows_without_obstacles_or_pairs_match_their_jacobian_and_count():
+    """The solver sees as many values as Jacobian rows and as n_selected, whatever kind of row is absent."""
+    qd = np.zeros((11, 2, 2))
+    qd[:, 1, 0] = 0.95
+    for prob, x in (_still_problem(qd), _still_problem(qd[:, :1], obstacles=np.array([[0.5, -0.1, 0.6, 0.1]]))):
+        prob.select(x, 10.0)
+        assert prob.n_selected > 0
+        assert prob.constraints(x).shape == (prob.n_selected,)
+        assert prob.constraints_jac(x).shape == (prob.n_selected, prob.pred.P)
+
+
+def test_cost_weights_of_a_block_without_ticks_and_of_no_parameter():
+    """A parameter whose block no tick uses costs nothing (rho delta x 0 uses); no parameter: an empty penalty."""
+    Ad = np.array([0.9, 0.8])
+    bt = np.array([0, 0, 1, 1, -1])
+    _, _, wg = cost_weights(5, 0.01, 2.0, "cost-to-go", np.arange(3, 6), None, Ad, 1e-3, bt, np.array([0, 1, 2]), 3)
+    np.testing.assert_allclose(wg, [2e-5, 2e-5, 0.0], rtol=1e-15, atol=0)
+    _, _, wg = cost_weights(5, 0.01, 2.0, "cost-to-go", np.arange(3, 6), None, Ad, 1e-3, bt, np.zeros(0, int), 2)
+    assert wg.shape == (0,)
 
 
 def test_violation_of_a_non_finite_prediction_is_infinite():
@@ -536,6 +716,14 @@ def test_bad_mpc_table_is_refused_with_the_key(table, words):
         assert w in str(info.value)
 
 
+def test_bad_mpc_table_is_refused_with_its_dotted_name_in_the_file():
+    """The key of a refusal is spelled as in the file that holds the table (``where``)."""
+    with pytest.raises(ScenarioError, match=r"^runs\.mpc\.horizon: expected > 0"):
+        parse_mpc({"horizon": -1.0}, where="runs.mpc")
+    with pytest.raises(ScenarioError, match=r"^runs\.mpc: unknown key"):
+        parse_mpc({"bogus": 1}, where="runs.mpc")
+
+
 def test_bad_keyword_overrides_are_refused_like_the_file():
     with pytest.raises(ScenarioError, match=r"mpc\.gain_bound: expected > 0"):
         resolve_settings(None, None, gain_bound=0.0)
@@ -662,3 +850,79 @@ def test_corrected_mpc_keeps_rc1_with_delay_jitter_and_loss():
     sc = dataclasses.replace(sc, network=net)
     res = run_scenario(sc, MPCController.from_scenario(sc), seed=1)
     assert res.metrics()["min_pair_distance"] >= sc.controller.rc1
+
+
+# ----------------------------------------------------------------------------- the controller's bookkeeping
+
+
+def test_predicted_constraints_use_the_radii_enlarged_by_the_margin():
+    """Eqs. (23)-(24) in the prediction use Rc1 + margin and Rc2 + margin (the margin keeps the plant outside Rc)."""
+    sc = _lines(duration=0.05)
+    for margin in (0.01, 0.05):
+        ctrl, _, ticks = _problems(sc, margin=margin)
+        for _, prob, _, _, _ in ticks:
+            assert prob.rc1 == pytest.approx(ctrl.rc1 + margin, abs=1e-15)
+            assert prob.rc2 == pytest.approx(ctrl.rc2 + margin, abs=1e-15)
+
+
+def test_summary_records_the_horizon_in_ticks_the_radii_and_the_weight():
+    sc = _lines(duration=0.05)
+    ctrl = MPCController(resolve_settings(), 2.5, 0.8, 0.6)
+    ctrl.reset(_context(sc))
+    summ = ctrl.summary()
+    assert summ["horizon_ticks"] == 120 and summ["tau_max"] == pytest.approx(0.04)  # 1.2 s / 10 ms; 2 ticks + 20 ms
+    assert (summ["q_weight"], summ["rc1"], summ["rc2"]) == (2.5, 0.8, 0.6)
+    assert summ["horizon"] == 1.2 and summ["margin"] == 0.01
+
+
+def test_paper_mu_scales_with_the_weight_q_and_a_given_mu_is_used_as_is():
+    """mu_used = 1.01 x the Eq. (29) bound for Q = q I at the loop's largest delay; a stated mu wins."""
+    sc = _lines(duration=0.05)
+    ctx = _context(sc)
+    for q in (1.0, 4.0):
+        ctrl = MPCController(resolve_settings(None, "paper"), q, 0.9, 0.75)
+        ctrl.reset(ctx)
+        bound = mu_lower_bound(ctx.lam, q * np.eye(3), 0.01, ctrl.tau_max)
+        assert ctrl.mu_used == pytest.approx(1.01 * bound, rel=1e-14)
+    ctrl = MPCController(resolve_settings(None, "paper", mu=0.5), 1.0, 0.9, 0.75)
+    ctrl.reset(ctx)
+    assert ctrl.mu_used == 0.5
+    ctrl = MPCController(resolve_settings(), 1.0, 0.9, 0.75)  # cost-to-go: no mu
+    ctrl.reset(ctx)
+    assert ctrl.mu_used is None
+
+
+def test_gain_blocks_in_ticks_from_the_block_length():
+    """block [s] -> ticks (at least one); >= 1e8 s means one K over the horizon; a horizon of one tick is kept."""
+    ctx = _context(_lines(duration=0.05))
+    for block, ticks in ((0.3, 30), (0.001, 1), (0.05, 5), (1e8, None), (1e9, None)):
+        ctrl = MPCController(resolve_settings(block=block), 1.0, 0.9, 0.75)
+        ctrl.reset(ctx)
+        assert ctrl.block_ticks == ticks, block
+    ctrl = MPCController(resolve_settings(block=5e7), 1.0, 0.9, 0.75)  # below 1e8 s: blocks, each longer than Tp
+    ctrl.reset(ctx)
+    assert ctrl.block_ticks >= ctrl.H
+    ctrl = MPCController(resolve_settings(horizon=0.01), 1.0, 0.9, 0.75)
+    ctrl.reset(ctx)
+    assert ctrl.H == 1
+
+
+def test_pairs_are_coupled_when_their_desired_distance_comes_below_rc1_plus_couple():
+    """Eq. (24) can bind only for pairs that come within Rc1 + couple of each other over the horizon."""
+    ctrl = MPCController(resolve_settings(couple=0.3), 1.0, 0.9, 0.75)
+    ctrl.reset(_context(_lines(duration=0.05)))
+    qd = np.zeros((4, 3, 2))
+    qd[:, 1, 0] = [3.0, 2.0, 1.19, 3.0]  # robot 1 comes to 1.19 m < 1.2 m of robot 0 at sample 2 only
+    qd[:, 2, 0] = [10.0, 10.0, 10.0, 1.2 + 1.19]  # robot 2 stays 1.2 m from robot 1 at best: not coupled
+    qd[3, 2, 0] = 3.0 + 1.2
+    assert ctrl._pairs_to_couple(qd) == [(0, 1)]
+
+
+def test_no_measurement_yet_answers_zero_with_its_status():
+    sc = _lines(n=2, duration=0.05)
+    ctrl = MPCController.from_scenario(sc)
+    ctrl.reset(_context(sc))
+    out = ctrl.step(Observation(0, 0.0, np.array([np.nan, 0.0]), np.full((2, 2), np.nan), np.zeros(2, bool), np.ones(2, bool)))
+    assert out.status == "no-measurement" and not out.u.any() and not out.K.any()
+    assert out.solve_time >= 0.0 and out.info == {}
+    assert "no-measurement" in controller_mod.STATUSES
