@@ -568,8 +568,9 @@ def test_symmetry_and_definiteness_of_Q_are_checked_relative_to_its_size():
     big[0, 1] += 1e-10
     assert q_lambda_max(big) == pytest.approx(3e4)
     assert q_lambda_max(1e4 * np.diag([-1e-14, 1.0])) == pytest.approx(1e4)
-    with pytest.raises(ParameterError, match="Q: expected a symmetric matrix"):
-        q_lambda_max([[1.0, 1e-9], [0.0, 1.0]])
+    for asym in ([[1.0, 1e-9], [0.0, 1.0]], [[1.0, 0.5 + 1e-7], [0.5, 1.0]]):  # absolute, not relative to the entry
+        with pytest.raises(ParameterError, match="Q: expected a symmetric matrix"):
+            q_lambda_max(asym)
     with pytest.raises(ParameterError, match="Q: expected positive semi-definite"):
         q_lambda_max(np.diag([-1e-9, 1.0]))
 

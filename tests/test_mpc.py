@@ -161,9 +161,10 @@ def test_remark1_sensitivities_without_delay_and_a_block_begun_on_the_last_tick(
 def test_remark1_banded_sensitivities_with_interleaved_parameter_blocks():
     """Parameters listed block 0, block 1, block 0, ... (a block's columns not contiguous): same sensitivities."""
     model = zoh_discretize(-8.0, 0.01, 0.025, 2)
-    bt = np.arange(24) // 8
-    params = [(b, i, j) for i in range(2) for j in range(2) for b in range(3)]
-    _methods_agree_with_predict_and_finite_differences(model, 1, bt, params, seed=2)
+    for n_blocks in (2, 3):  # a block's columns every 2nd or every 3rd
+        bt = np.arange(24) // (24 // n_blocks)
+        params = [(b, i, j) for i in range(2) for j in range(2) for b in range(n_blocks)]
+        _methods_agree_with_predict_and_finite_differences(model, 1, bt, params, seed=2)
 
 
 def test_predictor_picks_banded_up_to_BANDED_MAX_ROBOTS_and_refuses_an_unknown_method():
@@ -855,14 +856,31 @@ def test_corrected_mpc_keeps_rc1_with_delay_jitter_and_loss():
 # ----------------------------------------------------------------------------- the controller's bookkeeping
 
 
+def test_problem_of_a_tick_uses_the_settings_and_the_gamma_of_eq28():
+    """Each tick's problem: gamma of Eq. (28) as the terminal radius when positive; with gamma <= 0 no terminal
+    constraint in the corrected setting and ||E|| <= 0 in the paper's (hard); the thinning of the settings."""
+    sc = _lines(n=2, duration=0.05, spacing=2.5)  # gamma = (2.5 - 0.9) / 2 = 0.8
+    ctrl, res, ticks = _problems(sc, thin=2)
+    for (_, prob, _, _, _), info in zip(ticks, [i for i in res.info if "gamma" in i]):
+        assert info["gamma"] == pytest.approx(0.8) and prob.gamma == info["gamma"] and prob.thin == 2
+    sc = _lines(n=2, duration=0.05, spacing=0.8)  # desired paths 0.8 m < Rc1 apart: gamma < 0
+    for setting, expected in (("corrected", None), ("paper", 0.0)):
+        _, res, ticks = _problems(sc, setting=setting)
+        assert all(i["gamma"] < 0 for i in res.info if "gamma" in i)
+        assert [prob.gamma for _, prob, _, _, _ in ticks] == [expected] * len(ticks)
+
+
 def test_predicted_constraints_use_the_radii_enlarged_by_the_margin():
     """Eqs. (23)-(24) in the prediction use Rc1 + margin and Rc2 + margin (the margin keeps the plant outside Rc)."""
     sc = _lines(duration=0.05)
     for margin in (0.01, 0.05):
-        ctrl, _, ticks = _problems(sc, margin=margin)
-        for _, prob, _, _, _ in ticks:
+        ctrl, res, ticks = _problems(sc, margin=margin)
+        infos = [i for i in res.info if "gamma" in i]
+        assert len(infos) == len(ticks) > 0
+        for (_, prob, _, _, _), info in zip(ticks, infos):
             assert prob.rc1 == pytest.approx(ctrl.rc1 + margin, abs=1e-15)
             assert prob.rc2 == pytest.approx(ctrl.rc2 + margin, abs=1e-15)
+            assert info["n_constraints"] == prob.n_selected and info["n_params"] == prob.pred.P
 
 
 def test_summary_records_the_horizon_in_ticks_the_radii_and_the_weight():
@@ -924,5 +942,76 @@ def test_no_measurement_yet_answers_zero_with_its_status():
     ctrl.reset(_context(sc))
     out = ctrl.step(Observation(0, 0.0, np.array([np.nan, 0.0]), np.full((2, 2), np.nan), np.zeros(2, bool), np.ones(2, bool)))
     assert out.status == "no-measurement" and not out.u.any() and not out.K.any()
-    assert out.solve_time >= 0.0 and out.info == {}
+    assert 0.0 <= out.solve_time < 1.0 and out.info == {}  # the wall time spent in step
     assert "no-measurement" in controller_mod.STATUSES
+
+
+def _hold_problem(separation=0.5, e=0.3, rc1=0.9, zero_errors=False):
+    """Two robots whose desired positions are ``separation`` apart, with errors ``-e`` and ``+e`` along x that keep
+    them ``separation + 2 e`` apart; no delay in the loop (m = 0, m_meas = 0), one gain block, gain penalty 1e-3.
+    K = 0 lets the errors decay (the robots close in to the desired distance); the hold gains K = -Lambda keep
+    them where they are (Eq. (13) with K + Lambda = 0)."""
+    sc = _lines(n=2, duration=0.05, tau_ac=0.0, tau_ca_bar=0.0)
+    ctrl = MPCController(resolve_settings(), 1.0, rc1, 0.75)
+    ctrl.reset(_context(sc))
+    model, H = ctrl.model, 12
+    assert model.m == 0
+    params = [(0, 0, 0), (0, 1, 1), (0, 0, 1), (0, 1, 0)]
+    pred = Predictor(model, 0, H, np.zeros(H, int), params)
+    qd = np.zeros((H + 1, 2, 2))
+    qd[:, 1, 0] = separation
+    E_hist = np.zeros((1, 2, 2)) if zero_errors else np.array([[[-e, 0.0], [e, 0.0]]])
+    prob = MPCProblem(pred, E_hist, np.zeros((1, 2, 2)), qd, np.zeros((0, 4)), np.zeros((2, 0), bool), rc1, 0.75, None,
+                      np.arange(H - 1, H + 1), 0.01, np.zeros(H + 1), np.full(4, 1e-3))
+    keys = [("abs", 0, i, j) for _, i, j in params]
+    return ctrl, prob, keys
+
+
+def test_hold_warm_start_is_K_equal_minus_Lambda_and_keeps_every_error_where_it_is():
+    ctrl, prob, keys = _hold_problem()
+    shifted, x0 = ctrl._warm_start(prob, keys)
+    assert not shifted.any() and prob.violation(shifted) > ctrl.settings.feas_tol  # K = 0: the robots close in
+    np.testing.assert_array_equal(x0 * prob.scale, [10.0, 10.0, 0.0, 0.0])  # -lambda_i on the diagonal only
+    E = prob.pred.run(prob.scale * x0, prob.E_hist, prob.u_hist).E
+    np.testing.assert_allclose(E, np.broadcast_to(prob.E_hist[-1], E.shape), rtol=0, atol=1e-15)
+    assert prob.violation(x0) == 0.0
+
+
+def test_hold_warm_start_only_when_enabled_and_strictly_less_violating():
+    ctrl, prob, keys = _hold_problem()
+    ctrl.settings = dataclasses.replace(ctrl.settings, hold_start=False)  # the paper setting's choice
+    shifted, x0 = ctrl._warm_start(prob, keys)
+    assert x0 is shifted
+    # robots pulled together (0.7 m < Rc1 for a desired 1.1 m): K = 0 recovers, holding keeps the violation
+    ctrl, prob, keys = _hold_problem(separation=1.1, e=-0.2)
+    shifted, x0 = ctrl._warm_start(prob, keys)
+    assert prob.violation(shifted) > ctrl.settings.feas_tol and x0 is shifted
+    # errors zero, desired distance below Rc1: every gain predicts the same violation -- a tie keeps the shifted plan
+    ctrl, prob, keys = _hold_problem(zero_errors=True)
+    shifted, x0 = ctrl._warm_start(prob, keys)
+    assert prob.violation(shifted) > ctrl.settings.feas_tol and x0 is shifted
+
+
+def test_best_feasible_point_is_the_cheapest_within_tolerance_on_the_full_set():
+    """_BestFeasible keeps the lowest cost among points whose full-set violation is <= feas_tol (Eqs. (23)-(25)),
+    also when no row is selected, and a point within tolerance on a selected row counts as feasible."""
+    ctrl, prob, keys = _hold_problem()
+    tol = ctrl.settings.feas_tol
+    _, hold = ctrl._warm_start(prob, keys)
+    zero = np.zeros(4)
+    prob.select(zero, -1.0)  # nothing selected
+    assert prob.constraints(zero).size == 0
+    best = controller_mod._BestFeasible(prob, tol)
+    best.note(hold)
+    np.testing.assert_array_equal(best.x, hold)
+    assert prob.objective_value(zero) < best.J and prob.violation(zero) > tol
+    best.note(zero)  # cheaper but infeasible on the full set: not kept
+    np.testing.assert_array_equal(best.x, hold)
+    # Rc1 5e-5 m above the held distance: every row is -5e-5, inside the tolerance 1e-4
+    ctrl, prob, keys = _hold_problem(rc1=1.1 + 5e-5)
+    prob.select(hold, 10.0)
+    assert -tol < prob.constraints(hold).min() < 0
+    best = controller_mod._BestFeasible(prob, tol)
+    best.note(hold)
+    np.testing.assert_array_equal(best.x, hold)
+
