@@ -863,11 +863,24 @@ def test_problem_of_a_tick_uses_the_settings_and_the_gamma_of_eq28():
     ctrl, res, ticks = _problems(sc, thin=2)
     for (_, prob, _, _, _), info in zip(ticks, [i for i in res.info if "gamma" in i]):
         assert info["gamma"] == pytest.approx(0.8) and prob.gamma == info["gamma"] and prob.thin == 2
-    sc = _lines(n=2, duration=0.05, spacing=0.8)  # desired paths 0.8 m < Rc1 apart: gamma < 0
-    for setting, expected in (("corrected", None), ("paper", 0.0)):
-        _, res, ticks = _problems(sc, setting=setting)
-        assert all(i["gamma"] < 0 for i in res.info if "gamma" in i)
-        assert [prob.gamma for _, prob, _, _, _ in ticks] == [expected] * len(ticks)
+    assert [rec[4] for rec in ticks] == [res.status[k] for k, *_ in ticks]  # the observer gets the tick's status
+    assert np.all((res.solve_time >= 0.0) & (res.solve_time < 1.0))  # wall time of each tick's solve [s]
+    for spacing in (0.8, 0.9):  # desired paths 0.8 m (gamma < 0) or exactly Rc1 = 0.9 m apart (gamma = 0)
+        for setting, expected in (("corrected", None), ("paper", 0.0)):
+            _, res, ticks = _problems(_lines(n=2, duration=0.05, spacing=spacing), setting=setting)
+            assert all(i["gamma"] <= 0 for i in res.info if "gamma" in i)
+            assert [prob.gamma for _, prob, _, _, _ in ticks] == [expected] * len(ticks)
+
+
+def test_terminal_window_is_the_last_tau_of_the_horizon_clipped_at_the_present():
+    """Eq. (25)/(21) window [t + Tp - tau, t + Tp] in ticks, tau the tick's loop delay (at least one tick)."""
+    # one tick of delay: the last two ticks; 3 + 2 ticks of delay on a 3-tick horizon: the whole horizon
+    for tau_ac, tau_ca_bar, horizon, mm, expected in ((0.0, 0.01, 0.1, 0, [9, 10]), (0.03, 0.02, 0.03, 3, [0, 1, 2, 3])):
+        sc = _lines(n=2, duration=0.05, tau_ac=tau_ac, tau_ca_bar=tau_ca_bar)
+        _, _, ticks = _problems(sc, setting="paper", horizon=horizon)
+        for _, prob, _, _, _ in ticks[mm:]:
+            assert prob.pred.mm == mm
+            assert prob.term_ticks.tolist() == expected
 
 
 def test_predicted_constraints_use_the_radii_enlarged_by_the_margin():
