@@ -878,7 +878,8 @@ def test_terminal_window_is_the_last_tau_of_the_horizon_clipped_at_the_present()
     for tau_ac, tau_ca_bar, horizon, mm, expected in ((0.0, 0.01, 0.1, 0, [9, 10]), (0.03, 0.02, 0.03, 3, [0, 1, 2, 3])):
         sc = _lines(n=2, duration=0.05, tau_ac=tau_ac, tau_ca_bar=tau_ca_bar)
         _, _, ticks = _problems(sc, setting="paper", horizon=horizon)
-        for _, prob, _, _, _ in ticks[mm:]:
+        assert ticks
+        for _, prob, _, _, _ in ticks:
             assert prob.pred.mm == mm
             assert prob.term_ticks.tolist() == expected
 
