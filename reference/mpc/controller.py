@@ -135,6 +135,7 @@ class MPCController:
         self.rc1 = float(rc1)
         self.rc2 = float(rc2)
         self.observer = None
+        self.H = self.mu_used = self.tau_max = None  # set by reset(); summary() reports None before
 
     @classmethod
     def from_scenario(cls, scenario, setting=None, **overrides):
@@ -191,9 +192,9 @@ class MPCController:
     def summary(self):
         """Settings actually used, for ``metrics.json`` (Eqs. (21)-(29))."""
         out = asdict(self.settings)
-        out["horizon_ticks"] = getattr(self, "H", None)
+        out["horizon_ticks"] = self.H
         out["mu_used"] = self.mu_used
-        out["tau_max"] = getattr(self, "tau_max", None)
+        out["tau_max"] = self.tau_max
         out["q_weight"] = self.q_weight
         out["rc1"] = self.rc1
         out["rc2"] = self.rc2

@@ -349,7 +349,6 @@ class Predictor:
             lo = e_done - m + u0
             last_u = e_hi - 1 - m  # newest input this chunk uses
             pe = int(self.prefix[min(max(last_u, 0), H - 1)]) if (P and last_u >= 0) else 0
-            pe = max(pe, int(self.prefix[min(max(e_done - m - 1, 0), H - 1)]) if (P and e_done - m - 1 >= 0) else 0)
             w = 1 + pe
             base = Z[e_done + e0, :, :, :w]
             if self.scalar:
