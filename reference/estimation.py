@@ -86,6 +86,7 @@ class DelayedErrors:
         # tick s reports: the one in force just before s delta (reference.network), s - m - 1 whether or not
         # tau_ca_bar = m delta + eps is a whole number of ticks
         self._slot_lag = model.m + 1
+        self._newest = np.full(self.n, -1)  # per robot, the tick of the newest sample (reconstruct)
 
     def record_sent(self, k, u, link_up, plan=None):
         """Remember the central inputs sent at tick ``k`` (Fig. 2; zero where the link is down, Eq. (11)).
@@ -143,20 +144,78 @@ class DelayedErrors:
         slots = sorted(known)
         out = np.zeros((j1 - j0 + 1, 2))
         for idx, j in enumerate(range(j0, j1 + 1)):
-            if j in known:
-                p = known[j]
-            else:
-                pos = bisect.bisect_left(slots, j)
-                later = slots[pos] if pos < len(slots) else None
-                p = j
-                if later is not None:
-                    reported = known[later]
-                    upper = reported if reported >= 0 else later - self._plan_length(j)
-                    p = min(p, upper)
+            p = self._assumed_plan(known, slots, j)
             plan = self.plans.get(p) if p >= 0 else None
             if plan is not None and 0 <= j - p < len(plan):
                 out[idx] = plan[j - p, i]
         return out
+
+    def _assumed_plan(self, known, slots, j):
+        """The plan the account takes as in force on interval ``j`` (:meth:`applied_from_plans`; -1: none)."""
+        if j in known:
+            return known[j]
+        pos = bisect.bisect_left(slots, j)
+        if pos < len(slots):
+            reported = known[slots[pos]]
+            return min(j, reported if reported >= 0 else slots[pos] - self._plan_length(j))
+        return j
+
+    def fate_spread(self, k):
+        """Per robot, how far the inputs whose fate no sample has reported may move it by tick ``k`` [m]
+        (packetized protocol; ``paper_notes.md`` section 10).
+
+        An interval ``j`` after robot ``i``'s newest sample (``j >= s_i - m``, so its input is not in the
+        measurement) and not reported applies the entry of some plan between the one in force at the nearest
+        earlier report and the one the account assumes (:meth:`applied_from_plans`; the buffer's plan in force
+        never gets older), or zero (Eq. (11)) where such a plan has run out or none was in force.  The spread
+        is ``delta`` times the sum, over those intervals, of the largest distance between a candidate input
+        and the account's: a bound on the distance between the account's error at tick ``k`` and the true one
+        (an input acts on the error through ``G_0 + G_1 = (e^{lambda delta} - 1) / lambda``, at most
+        ``delta`` for ``lambda <= 0``, and ``A_d = e^{lambda delta}`` does not enlarge what came before).
+        Intervals up to ``k - 1`` count: the inputs in flight at ``k`` are in the prediction too.
+
+        Parameters
+        ----------
+        k : int
+            The current tick (after :meth:`reconstruct` of its observation).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            Zero under the paper protocol (no plan ids) and where every interval was reported.
+        """
+        out = np.zeros(self.n)
+        if self.protocol != "packetized":
+            return out
+        for i in range(self.n):
+            s = self._newest[i]
+            if s < 0:
+                continue
+            known = self.plan_in_force[i]
+            slots = sorted(known)
+            total = 0.0
+            for j in range(s - self.model.m, k):
+                if j not in known:
+                    total += self._interval_spread(i, known, slots, j)
+            out[i] = self.delta * total
+        return out
+
+    def _interval_spread(self, i, known, slots, j):
+        """Largest distance [m/s] between a possible input of robot ``i`` on unreported interval ``j`` and the
+        account's (:meth:`fate_spread`)."""
+        p_hi = self._assumed_plan(known, slots, j)
+        pos = bisect.bisect_left(slots, j)
+        p_lo = known[slots[pos - 1]] if pos > 0 else -1
+        plan = self.plans.get(p_hi) if p_hi >= 0 else None
+        acc = plan[j - p_hi, i] if plan is not None and 0 <= j - p_hi < len(plan) else np.zeros(2)
+        worst = float(np.hypot(*acc)) if p_lo < 0 else 0.0  # none in force: Eq. (11), u_c = 0
+        for p in range(max(p_lo, j - self.keep_ticks), p_hi):
+            plan = self.plans.get(p)
+            if plan is None:
+                continue
+            entry = plan[j - p, i] if 0 <= j - p < len(plan) else 0.0  # a plan run out: Eq. (11)
+            worst = max(worst, float(np.hypot(*(entry - acc))))
+        return worst
 
     def _plan_length(self, j):
         plan = self.plans.get(j)
@@ -207,6 +266,7 @@ class DelayedErrors:
                 s = int(round(obs.t_sample[i] / delta))
                 self.samples[i][s] = obs.q_meas[i].copy()
                 newest[i] = s
+        self._newest = newest
         first = k - mm
         lo = int(min(first, newest.min()))
         if self.protocol == "packetized":

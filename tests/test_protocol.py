@@ -165,6 +165,71 @@ def test_record_of_applied_inputs_equals_what_the_robots_applied_under_short_bur
         assert not held or held[0].t_apply > res.t[k], (k, i)
 
 
+class _Spreads(_Accounting):
+    """The MPC, with each tick's account, its unreported intervals and its fate spread kept."""
+
+    def __init__(self, ctrl):
+        super().__init__(ctrl)
+        self.ticks = []  # (k, robot, {interval: account}, spread)
+
+    def step(self, obs):
+        out = self.ctrl.step(obs)
+        est = self.ctrl.estimator
+        spread = est.fate_spread(obs.tick)
+        for i in range(est.n):
+            s = est._newest[i]
+            if s >= 0:
+                open_ = {j: est.sent[j][i].copy() for j in range(s - est.model.m, obs.tick)
+                         if j not in est.plan_in_force[i] and j >= 0}
+                self.ticks.append((obs.tick, i, open_, float(spread[i])))
+        return out
+
+
+@pytest.mark.parametrize("seed", [2, 5])
+def test_fate_spread_bounds_what_the_unreported_intervals_applied(seed):
+    """Under Gilbert-Elliott loss (mean 10 %, bursts of 3) the true inputs on the intervals no sample has
+    reported differ from the controller's account, and ``delta`` times the sum of those differences never
+    exceeds ``DelayedErrors.fate_spread``: the margin the corrected MPC adds covers every fate the loss allows
+    (a lost plan, the older plan's entry in force instead)."""
+    loss = LossModel.gilbert_elliott_from_mean(0.10, 3.0)
+    sc = _scenario("packetized", loss)
+    acc = _Spreads(make_controller("mpc", sc, setting="corrected"))
+    world = build_world(sc, seed=seed)
+    res = simulate(sc, acc, world, duration=3.5)  # the first conflict: plans that differ from tick to tick
+    assert res.aborted is None
+    delta, bar = sc.controller.delta, sc.network.tau_ca_bar
+    wrong = 0
+    for k, i, open_, spread in acc.ticks:
+        dev = 0.0
+        for j, recorded in open_.items():
+            _, applied = _applied_on_interval(world, i, j, delta, bar)
+            dev += float(np.hypot(*(applied - recorded)))
+        wrong += dev > 0
+        assert delta * dev <= spread * (1 + 1e-12) + 1e-15, (k, i, delta * dev, spread)
+    assert wrong > 20, wrong  # the account was wrong on some ticks: the bound was tested where it matters
+    assert max(t[3] for t in acc.ticks) > 0 and min(t[3] for t in acc.ticks) == 0.0
+
+
+def test_fate_spread_is_zero_on_the_paper_protocol_and_the_margin_only_where_plans_can_be_lost():
+    """The paper protocol has no plan ids (nothing to bound); the corrected MPC adds the fate margin only on a
+    packetized network that can lose or delay a plan, and the paper setting never does."""
+    from reference.error_dynamics import zoh_discretize
+    from reference.estimation import DelayedErrors
+
+    est = DelayedErrors(zoh_discretize(np.full(2, -10.0), 0.01, 0.025), protocol="paper")
+    est.record_sent(0, np.ones((2, 2)), np.ones(2, bool))
+    assert np.array_equal(est.fate_spread(1), np.zeros(2))
+    lossy = LossModel.gilbert_elliott_from_mean(0.05, 3.0)
+    cases = [("packetized", lossy, "corrected", True), ("packetized", 0.0, "corrected", False),
+             ("paper", lossy, "corrected", False), ("packetized", lossy, "paper", False)]
+    for protocol, loss, setting, expected in cases:
+        sc = _scenario(protocol, loss)
+        ctrl = make_controller("mpc", sc, setting=setting)
+        res = simulate(sc, ctrl, build_world(sc, seed=1), duration=0.05)
+        assert res.aborted is None
+        assert ctrl._fate_margin is expected, (protocol, loss, setting)
+
+
 def test_a_burst_longer_than_the_plan_falls_back_to_eq11_and_is_counted():
     """The paper setting plans 10 intervals; bursts of mean 20 packets outlast it: the robot runs on Eq. (11)
     (``u_c = 0``, nothing in force) until a fresh plan arrives, and the loop counts exactly those ticks."""

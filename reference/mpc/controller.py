@@ -56,6 +56,7 @@ from ..geometry import pair_distances, pair_indices
 from ..graph import CommunicationGraph
 from ..exceptions import ConditionError, ParameterError, SolverError
 from ..interfaces import ControlOutput
+from ..loss import as_loss_model
 from .predictor import Predictor, loop_delay_bound
 from .problem import MPCProblem, cost_weights
 from .settings import resolve_settings
@@ -196,6 +197,7 @@ class MPCController:
         # the SQP's warm start across ticks (its QP solver is imported here: a missing package fails before a tick)
         self._sqp_state = SQPState(st.sqp_qp, st.sqp_warm) if st.solver == "sqp" else None
         self.tau_max = loop_delay_bound(self.delta, context.tau_ac_bar, context.tau_ca_bar)
+        self._fate_margin = st.fate_margin and context.protocol == "packetized" and _fates_uncertain(context.scenario)
         self.mu_used = None
         if st.terminal_cost == "eq29":
             mu_min = mu_lower_bound(context.lam, np.eye(self.n) * self.q_weight, self.delta, self.tau_max)
@@ -249,7 +251,7 @@ class MPCController:
         self.estimator.record_sent(k, u, obs.link_up, plan)
         self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
         info.update(gamma=float(gamma), n_params=int(len(keys)), m_meas=mm, cost=float(prob.objective_value(x)),
-                    n_constraints=int(prob.n_selected))
+                    n_constraints=int(prob.n_selected), fate_margin=self._fate_extra)
         if self.observer is not None:
             self.observer(k, prob, shifted, x, status)
         return ControlOutput(u, K0, status, time.perf_counter() - t0, info, plan)
@@ -269,7 +271,11 @@ class MPCController:
         pred = self._predictor(mm, bt, params)
         w_stage, w_term, w_gain = cost_weights(H, self.delta, self.q_weight, st.terminal_cost, term_ticks,
                                                self.mu_used, model.Ad, st.gain_penalty, bt, params[:, 0], len(blocks))
-        prob = MPCProblem(pred, E_hist, u_hist, qd, known, obs_mask, self.rc1 + st.margin, self.rc2 + st.margin,
+        spread = np.sort(self.estimator.fate_spread(k))[::-1] if self._fate_margin else np.zeros(2)
+        self._fate_extra = float(spread[:2].sum())  # a pair: the spreads of its two robots at most
+        rc1 = self.rc1 + st.margin + self._fate_extra
+        rc2 = self.rc2 + st.margin + float(spread[0])
+        prob = MPCProblem(pred, E_hist, u_hist, qd, known, obs_mask, rc1, rc2,
                           (max(gamma, 0.0) if use_terminal else None), term_ticks, w_stage, w_term, w_gain,
                           scale=_SCALE, thin=st.thin)
         return prob, keys, gamma
@@ -446,6 +452,13 @@ class MPCController:
         if status == "solver-error":
             return c, "solver-error:fallback", info
         return c, f"infeasible:fallback={name}", info
+
+
+def _fates_uncertain(scenario):
+    """Can a plan be lost, dropped as late, or cleared by an outage (its fate unknown until reported; Section 2)?"""
+    net = scenario.network
+    lossy = as_loss_model(net.loss, "network.loss").mean_loss > 0.0
+    return lossy or net.downlink.upper_bound > net.tau_ca_bar or bool(scenario.outages)
 
 
 def _check_conditions(scenario, st):

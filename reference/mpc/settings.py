@@ -72,6 +72,11 @@ class MPCSettings:
         ``|K_ij| <= gain_bound`` [1/s].
     margin : float
         Added to ``Rc1`` and ``Rc2`` in the predicted constraints [m].
+    fate_margin : bool
+        Packetized protocol on a network that can lose or delay a plan past the buffer's bound: add to the radii
+        the spread of the inputs whose fate no sample has reported yet
+        (:meth:`reference.estimation.DelayedErrors.fate_spread`; the two largest robots' for ``Rc1``, the
+        largest for ``Rc2``).
     fallback : str
         ``"zero"`` (the proof's candidate K = 0) or ``"shifted"`` (previous plan).
     maxiter : int
@@ -129,6 +134,8 @@ class MPCSettings:
     gain_penalty: float = option(1e-7, doc="weight rho of ||K||_F^2 per second of use", unit="s^2", lo=0.0)
     gain_bound: float = option(40.0, doc="bound on every |K_ij|", unit="1/s", lo=0.0, lo_open=True)
     margin: float = option(0.01, doc="added to Rc1 and Rc2 in the predicted constraints", unit="m", lo=0.0)
+    fate_margin: bool = option(True, doc="packetized protocol on a lossy network: radii enlarged by the spread of "
+                               "the inputs whose fate is not yet reported")
     fallback: str = option("shifted", doc="answer when nothing feasible is found: K = 0 or the shifted plan",
                            choices=("zero", "shifted"))
     maxiter: int = option(15, doc="SLSQP iterations per solve", lo=1)
@@ -169,6 +176,7 @@ PAPER = replace(
     gain_penalty=0.0,
     gain_bound=1e3,  # [1/s] the paper bounds no gain; large enough never to bind
     margin=0.0,
+    fate_margin=False,
     fallback="zero",
     maxiter=40,
     max_evals=100,
