@@ -33,7 +33,7 @@ pq = pytest.importorskip("pyarrow.parquet")
 from reference.assemble import run_scenario  # noqa: E402
 from reference.scenario import scenario_from_dict  # noqa: E402
 from validation.campaign import main  # noqa: E402
-from validation.campaign_keys import CampaignError, apply_key, network_seed  # noqa: E402
+from validation.campaign_keys import CampaignError, apply_key, canonical_json, network_seed  # noqa: E402
 from validation.campaign_report import cell_stats, session_stats  # noqa: E402
 from validation.campaign_spec import load_spec, quick_form  # noqa: E402
 
@@ -174,6 +174,12 @@ def test_quick_form_takes_the_first_and_last_axis_values_two_seeds_and_five_seco
     full = load_spec(CAMPAIGNS / "network.toml")
     assert len(full.runs()) == 5 * 2 * 3 * 20
     assert len(quick_form(load_spec(CAMPAIGNS / "jitter.toml")).runs()) == 12
+    # the packetized follow-up: network.toml's corrected-MPC packetized cells, the same seeds and scenarios
+    pk = load_spec(CAMPAIGNS / "packetized.toml")
+    assert len(pk.runs()) == 5 * 20 and len(quick_form(pk).runs()) == 2
+    same = {(r.seed_index, canonical_json(r.scenario)) for r in full.runs()
+            if r.values[1] == "packetized" and r.controller.setting == "corrected"}
+    assert {(r.seed_index, canonical_json(r.scenario)) for r in pk.runs()} == same
 
 
 # ----------------------------------------------------------------------------- bad input

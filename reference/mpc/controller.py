@@ -40,23 +40,22 @@ fallback answers a tick with none (:data:`STATUSES`).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import asdict
 
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
-from ..conditions import max_delay, max_sampling_interval, mu_lower_bound
+from ..conditions import mu_lower_bound
 from ..constraints import gamma_bound
 from ..control_law import central_input_matrix
 from ..error_dynamics import zoh_discretize
 from ..estimation import DelayedErrors
 from ..geometry import pair_distances, pair_indices
 from ..graph import CommunicationGraph
-from ..exceptions import ConditionError, ParameterError, SolverError
+from ..exceptions import SolverError
 from ..interfaces import ControlOutput
-from ..loss import as_loss_model
+from .checks import check_conditions, fates_uncertain
 from .predictor import Predictor, loop_delay_bound
 from .problem import MPCProblem, cost_weights
 from .settings import resolve_settings
@@ -170,7 +169,7 @@ class MPCController:
         """
         ctrl = scenario.controller
         st = resolve_settings(scenario.mpc, setting, **overrides)
-        _check_conditions(scenario, st)
+        check_conditions(scenario, st)
         return cls(st, ctrl.q_weight, ctrl.rc1, ctrl.rc2, graph=scenario.network.graph)
 
     # -- set-up ----------------------------------------------------------------------
@@ -197,7 +196,7 @@ class MPCController:
         # the SQP's warm start across ticks (its QP solver is imported here: a missing package fails before a tick)
         self._sqp_state = SQPState(st.sqp_qp, st.sqp_warm) if st.solver == "sqp" else None
         self.tau_max = loop_delay_bound(self.delta, context.tau_ac_bar, context.tau_ca_bar)
-        self._fate_margin = st.fate_margin and context.protocol == "packetized" and _fates_uncertain(context.scenario)
+        self._fate_margin = st.fate_margin and context.protocol == "packetized" and fates_uncertain(context.scenario)
         self.mu_used = None
         if st.terminal_cost == "eq29":
             mu_min = mu_lower_bound(context.lam, np.eye(self.n) * self.q_weight, self.delta, self.tau_max)
@@ -236,9 +235,7 @@ class MPCController:
         ages = np.round((obs.t - obs.t_sample) / self.delta).astype(int)
         mm = int(ages.max())
         E_hist = self.estimator.reconstruct(obs, mm, self._desired)
-        prob, keys, gamma = self._problem(k, mm, E_hist)
-        shifted, x0 = self._warm_start(prob, keys)
-        x, status, info = self._solve(prob, x0, np.zeros_like(x0), t0, gamma)
+        prob, keys, gamma, shifted, x, status, info = self._plan(k, mm, E_hist, t0)
         theta = prob.scale * x
         K0 = prob.pred.gains(theta)[prob.pred.bt[0]]
         # u_c = K e(t - tau) from each robot's own newest sample (Eq. (8)); the prediction instead delays every robot
@@ -251,13 +248,47 @@ class MPCController:
         self.estimator.record_sent(k, u, obs.link_up, plan)
         self.prev_theta = {key: float(v) for key, v in zip(keys, theta)}
         info.update(gamma=float(gamma), n_params=int(len(keys)), m_meas=mm, cost=float(prob.objective_value(x)),
-                    n_constraints=int(prob.n_selected), fate_margin=self._fate_extra)
+                    n_constraints=int(prob.n_selected))
         if self.observer is not None:
             self.observer(k, prob, shifted, x, status)
         return ControlOutput(u, K0, status, time.perf_counter() - t0, info, plan)
 
-    def _problem(self, k, mm, E_hist):
-        """The :class:`MPCProblem` of tick ``k`` (Eqs. (21)-(25), (28)), its parameter keys and ``gamma``."""
+    def _plan(self, k, mm, E_hist, t0):
+        """Solve tick ``k`` with the fate margin and, where nothing is feasible with it, with the radii alone.
+
+        The margin covers the fates no sample has reported yet (:meth:`DelayedErrors.fate_spread`); a tick whose
+        enlarged problem has no feasible point is solved again on ``Rc1 + margin``, ``Rc2 + margin``, so that the
+        margin never turns a tick the nominal problem can solve into a fallback (a fallback's plan differs from
+        the one before it, which enlarges the next ticks' spreads).  The second solve has its own ``max_evals``;
+        the wall-time guard counts from the start of the tick.
+
+        Returns
+        -------
+        tuple
+            ``(prob, keys, gamma, shifted, x, status, info)``; ``info["fate_margin"]`` is the margin added to
+            ``Rc1`` in the problem answered [m], ``info["fate_margin_dropped"]`` the one given up, if any.
+        """
+        spread = np.sort(self.estimator.fate_spread(k))[::-1] if self._fate_margin else np.zeros(0)
+        dropped = 0.0
+        while True:
+            prob, keys, gamma = self._problem(k, mm, E_hist, spread)
+            shifted, x0 = self._warm_start(prob, keys)
+            x, status, info = self._solve(prob, x0, np.zeros_like(x0), t0, gamma)
+            extra = float(spread[:2].sum())
+            if extra == 0.0 or status.startswith(("solved", "cap:")):
+                break
+            spread, dropped = np.zeros(0), extra
+        info["fate_margin"] = extra
+        if dropped:
+            info["fate_margin_dropped"] = dropped
+        return prob, keys, gamma, shifted, x, status, info
+
+    def _problem(self, k, mm, E_hist, spread=()):
+        """The :class:`MPCProblem` of tick ``k`` (Eqs. (21)-(25), (28)), its parameter keys and ``gamma``.
+
+        ``spread``: the robots' fate spreads [m], largest first; the two largest enlarge ``Rc1`` (a pair), the
+        largest ``Rc2`` (none: the radii plus ``margin``).
+        """
         st, model, H, n = self.settings, self.model, self.H, self.n
         u_hist = self.estimator.input_history(k)
         qd = self._desired(k + np.arange(H + 1))
@@ -271,10 +302,8 @@ class MPCController:
         pred = self._predictor(mm, bt, params)
         w_stage, w_term, w_gain = cost_weights(H, self.delta, self.q_weight, st.terminal_cost, term_ticks,
                                                self.mu_used, model.Ad, st.gain_penalty, bt, params[:, 0], len(blocks))
-        spread = np.sort(self.estimator.fate_spread(k))[::-1] if self._fate_margin else np.zeros(2)
-        self._fate_extra = float(spread[:2].sum())  # a pair: the spreads of its two robots at most
-        rc1 = self.rc1 + st.margin + self._fate_extra
-        rc2 = self.rc2 + st.margin + float(spread[0])
+        rc1 = self.rc1 + st.margin + float(np.sum(spread[:2]))
+        rc2 = self.rc2 + st.margin + float(np.max(spread, initial=0.0))
         prob = MPCProblem(pred, E_hist, u_hist, qd, known, obs_mask, rc1, rc2,
                           (max(gamma, 0.0) if use_terminal else None), term_ticks, w_stage, w_term, w_gain,
                           scale=_SCALE, thin=st.thin)
@@ -452,37 +481,3 @@ class MPCController:
         if status == "solver-error":
             return c, "solver-error:fallback", info
         return c, f"infeasible:fallback={name}", info
-
-
-def _fates_uncertain(scenario):
-    """Can a plan be lost, dropped as late, or cleared by an outage (its fate unknown until reported; Section 2)?"""
-    net = scenario.network
-    lossy = as_loss_model(net.loss, "network.loss").mean_loss > 0.0
-    return lossy or net.downlink.upper_bound > net.tau_ca_bar or bool(scenario.outages)
-
-
-def _check_conditions(scenario, st):
-    """Refuse parameters that break Eq. (15) or make Eq. (29) unsatisfiable at the loop's largest delay."""
-    ctrl = scenario.controller
-    lam = np.full(scenario.n_robots, ctrl.lam)
-    dmax = max_sampling_interval(lam)
-    if not (ctrl.delta < dmax):
-        raise ConditionError(
-            f"controller.delta: Eq. (15) requires delta < {dmax:.6g} s for lambda = {ctrl.lam} 1/s, got {ctrl.delta} s"
-        )
-    net = scenario.network
-    if math.isinf(net.delay_ac.upper_bound):
-        raise ConditionError(
-            f"network.delay_ac: Eq. (29) needs a bounded uplink delay, got {net.delay_ac.describe()} (unbounded); "
-            f"give the lognormal a bound [s]"
-        )
-    tau = loop_delay_bound(ctrl.delta, net.delay_ac.upper_bound, net.tau_ca_bar)
-    tmax = max_delay(lam, ctrl.delta)
-    if not (tau < tmax):
-        raise ConditionError(
-            f"network.delay_ac, network.tau_ca_bar: Eq. (29) can be met only for a loop delay tau < {tmax:.6g} s at "
-            f"delta = {ctrl.delta} s, got tau = ceil(tau_ac_bar / delta) delta + tau_ca_bar = {tau:.6g} s "
-            f"(tau_ac_bar = {net.delay_ac.upper_bound:g} s, tau_ca_bar = {net.tau_ca_bar:g} s)"
-        )
-    if st.horizon < ctrl.delta:
-        raise ParameterError(f"mpc.horizon: expected >= delta = {ctrl.delta} s, got {st.horizon} s")
