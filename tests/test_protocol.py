@@ -230,6 +230,42 @@ def test_fate_spread_is_zero_on_the_paper_protocol_and_the_margin_only_where_pla
         assert ctrl._fate_margin is expected, (protocol, loss, setting)
 
 
+@pytest.mark.parametrize("spread", [0.001, 0.3])
+def test_fate_margin_enlarges_the_radii_and_is_given_up_only_where_nothing_is_feasible_with_it(monkeypatch, spread):
+    """With every robot's fate spread held at ``spread``, each tick's problem has ``Rc1 + margin + 2 spread`` and
+    ``Rc2 + margin + spread``; where that problem has no feasible point the tick is solved again on the radii
+    alone, so a margin never turns into a fallback that the radii alone avoid (0.3 m: ``Rc1`` becomes 1.51 m,
+    infeasible once the robots of the first conflict come within it)."""
+    from reference.estimation import DelayedErrors
+
+    monkeypatch.setattr(DelayedErrors, "fate_spread", lambda self, k: np.full(self.n, spread))
+    sc = _scenario("packetized", LossModel.gilbert_elliott_from_mean(0.05, 3.0))
+    ctrl = make_controller("mpc", sc, setting="corrected", time_budget=60.0)  # only the evaluation budget binds
+    rc1, rc2, margin = ctrl.rc1, ctrl.rc2, ctrl.settings.margin
+    radii = []
+    ctrl.observer = lambda k, prob, shifted, x, status: radii.append((prob.rc1, prob.rc2, status))
+    res = simulate(sc, ctrl, build_world(sc, seed=1), duration=3.5)
+    assert res.aborted is None
+    enlarged = (rc1 + margin + 2 * spread, rc2 + margin + spread)
+    dropped = 0
+    for (p1, p2, status), info in zip(radii, [i for i in res.info if "fate_margin" in i]):
+        if "fate_margin_dropped" in info:
+            dropped += 1
+            assert info["fate_margin_dropped"] == 2 * spread and info["fate_margin"] == 0.0
+            assert (p1, p2) == (rc1 + margin, rc2 + margin)
+        else:
+            assert info["fate_margin"] == 2 * spread and (p1, p2) == enlarged
+            assert status.startswith(("solved", "cap:")), status  # an answer under the margin is a feasible one
+    if spread < 0.1:
+        assert dropped < len(radii) // 10, (dropped, len(radii))
+        return
+    # 1.51 m is infeasible on every tick (the robots start closer): a margin given up everywhere is no margin
+    assert dropped == len(radii)
+    plain = make_controller("mpc", sc, setting="corrected", fate_margin=False, time_budget=60.0)
+    ref = simulate(sc, plain, build_world(sc, seed=1), duration=3.5)
+    assert np.array_equal(ref.q, res.q) and ref.status == res.status
+
+
 def test_a_burst_longer_than_the_plan_falls_back_to_eq11_and_is_counted():
     """The paper setting plans 10 intervals; bursts of mean 20 packets outlast it: the robot runs on Eq. (11)
     (``u_c = 0``, nothing in force) until a fresh plan arrives, and the loop counts exactly those ticks."""
