@@ -25,6 +25,8 @@ Outside a rectangle the two distances agree and inside the unsigned one is zero:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ._checks import as_array
@@ -91,8 +93,16 @@ def pair_distances(q):
     ndarray, shape (..., N (N - 1) / 2)
         Distances [m].
     """
-    ii, jj = np.triu_indices(q.shape[-2], 1)
+    ii, jj = _upper_pairs(q.shape[-2])
     return np.linalg.norm(q[..., ii, :] - q[..., jj, :], axis=-1)
+
+
+@functools.lru_cache(maxsize=64)
+def _upper_pairs(n):
+    """``np.triu_indices(n, 1)``, kept per ``n`` and read-only (:func:`pair_distances` runs every tick)."""
+    ii, jj = np.triu_indices(n, 1)
+    ii.flags.writeable = jj.flags.writeable = False
+    return ii, jj
 
 def _check_points(name, points):
     """Checked finite points of shape ``(..., 2)`` [m] (the entries of :func:`rect_distance`, :func:`nearest_point`)."""
