@@ -13,8 +13,9 @@ Hessian without second derivatives,
 
 the exact Hessian less ``sum_n 2 w_n E[n]^T d^2 E[n]`` (small where the errors
 are), block diagonal in the groups of robots the gains couple (Eq. (14),
-:func:`coupling_blocks`).  Each iteration solves, with ``B`` damped by
-``sqp_reg`` times its largest diagonal entry (Levenberg-Marquardt), the QP
+:func:`coupling_blocks`).  Each iteration solves, with ``B`` (of the cost scaled
+to one at the warm start) damped by ``sqp_reg`` times its largest diagonal
+entry, or times 1 where that entry is smaller (Levenberg-Marquardt), the QP
 
 .. math::
     \\min_d \\; \\tfrac12 d^T B d + \\nabla J^T d
@@ -477,7 +478,7 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     st = settings
     state = SQPState(st.sqp_qp, st.sqp_warm) if state is None else state
     run = _Run(prob, x0, best, st, budget_end, state)
-    run.x, status = np.asarray(x0, float), None
+    run.x, status = np.clip(np.asarray(x0, float), -run.ub, run.ub), None  # a warm start past the gain bound
     try:
         for attempt in range(st.restarts + 2):
             x, converged = _solve_selected(run, run.x, info)
@@ -492,7 +493,7 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     except (ValueError, np.linalg.LinAlgError, FloatingPointError, SolverError) as exc:
         info["exception"] = f"{type(exc).__name__}: {exc}"
         status = "solver-error"
-    state.remember(run.keys, run.active)
+    state.remember(run.keys, run.active if run.iters else None)  # no QP solved: nothing to carry to the next tick
     info["nit"] = info.get("nit", 0) + run.iters
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, extended=run.extended,
                 soc=run.soc, radius=run.radius, models=run.models)

@@ -1,0 +1,756 @@
+"""Properties of the Gauss-Newton SQP of reference.mpc.sqp that tests/test_sqp.py leaves open.
+
+What these tests protect, on QPs whose solution is known in closed form, on the three-robot instances of
+Eqs. (21)-(25) of tests/test_sqp.py and on the two-robot problem of tests/test_mpc_controller_mutants.py:
+
+- the QP adapters (DAQP, PIQP): the step, the row multipliers and the working set of a QP with a bound active on
+  each side and an active row, equal to its KKT point; ``None`` for an infeasible QP, a one-line error for any other
+  failure; DAQP's warm start from a working set; no output;
+- each QP of an iteration: the gain bound and the trust region on the step, the l1-elastic form of an
+  inconsistent linearization (Fletcher's Sl1QP), the damped Gauss-Newton model of the cost scaled to 1 at the warm
+  start (with its floor), the coupling blocks cached per structure;
+- the iteration: the trial point and its merit ratio, the predicted decrease of the l1 merit and its weight, the
+  trust-region radius, the second-order correction, the stopping rules, the extension of the selection;
+- the warm start of each QP (the previous working set, carried to the current rows) and from tick to tick
+  (:class:`reference.mpc.sqp.SQPState`);
+- a tick's solves: the repeat of an infeasible answer ``restarts`` times, solver errors, the counts in ``info``.
+tests/MUTATION.md lists the mutants of ``reference/mpc/sqp.py`` these tests kill.
+"""
+
+import importlib.util
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from reference.exceptions import ParameterError, SolverError
+from reference.mpc import sqp
+from reference.mpc.controller import _BestFeasible
+from test_mpc_controller_mutants import _pair
+from test_sqp import _problem, _run, _settings
+
+pytest.importorskip("daqp")
+
+# the PIQP cases are skipped, not failed, without piqp (an optional extra)
+SOLVERS = ["daqp", "piqp" if importlib.util.find_spec("piqp") else
+           pytest.param("piqp", marks=pytest.mark.skip(reason="piqp is not installed"))]
+
+
+# ----------------------------------------------------------------------------- the QP adapters
+
+# min 0.5 |d|^2 + g'd  s.t.  d_2 >= 0.3, d_0 + d_1 + d_2 >= -2, -1 <= d <= 1.  KKT (d + g = A'y + z_lo - z_hi):
+# d_0 = -1 on its lower bound (z = 0.5), d_1 = +1 on its upper bound (z = 0.5), d_2 = 0.3 on row 0 (y = 0.5),
+# row 1 inactive (0.3 > -2).  Every multiplier 0.5: below 1, far above the 1e-9 the adapters count as active.
+_QP = dict(B=np.eye(3), g=np.array([1.5, -1.5, 0.2]), A=np.array([[0.0, 0.0, 1.0], [1.0, 1.0, 1.0]]),
+           lo_A=np.array([0.3, -2.0]), lo=-np.ones(3), hi=np.ones(3))
+_QP_D, _QP_Y, _QP_ACTIVE = np.array([-1.0, 1.0, 0.3]), np.array([0.5, 0.0]), [-1, 1, 0, -1, 0]
+
+# PIQP's default tolerances are 1e-8 (absolute) and 1e-9 (relative) on its KKT residuals; with B = I the step and
+# the multipliers are as accurate; DAQP's active-set solution is exact to rounding.  A wrong sign, bound or row
+# moves some entry by at least 0.2.
+_QP_TOL = 1e-6
+
+
+def _qp_args(**over):
+    q = {**_QP, **over}
+    return q["B"], q["g"], q["A"], q["lo_A"], q["lo"], q["hi"]
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_qp_adapters_return_the_kkt_point_multipliers_and_working_set_of_a_small_qp(name):
+    """Step, row multipliers ``y >= 0`` and the int8 working set (-1 lower, +1 upper, bounds then rows) of the QP
+    above, whose KKT point is known; PIQP's interior-point answer gives the same working set as DAQP's."""
+    d, y, active, iterations = sqp.load_qp_solver(name)(*_qp_args(), None)
+    np.testing.assert_allclose(d, _QP_D, rtol=0, atol=_QP_TOL)
+    np.testing.assert_allclose(y, _QP_Y, rtol=0, atol=_QP_TOL)
+    assert active.dtype == np.int8 and active.tolist() == _QP_ACTIVE
+    assert isinstance(iterations, int) and iterations >= 1
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_qp_adapters_report_an_infeasible_qp_as_none(name):
+    """``d_2 >= 1.5`` with ``d_2 <= 1``: no feasible point, the adapter answers ``None`` (the SQP goes elastic)."""
+    assert sqp.load_qp_solver(name)(*_qp_args(lo_A=np.array([1.5, -2.0])), None) is None
+
+
+def test_a_piqp_status_other_than_solved_or_infeasible_is_a_solver_error_naming_it():
+    """PIQP answering e.g. "max iterations reached" is a SolverError whose one line gives the status found."""
+    fake = SimpleNamespace(PIQP_SOLVED="solved", PIQP_PRIMAL_INFEASIBLE="primal infeasible")
+
+    class Solver:
+        settings = SimpleNamespace(verbose=True)
+
+        def setup(self, *args):
+            pass
+
+        def solve(self):
+            return "max iter reached"
+
+    fake.DenseSolver = Solver
+    with pytest.raises(SolverError, match=r"^QP \(PIQP\): expected status solved, got max iter reached$"):
+        sqp._ADAPTERS["piqp"](fake)(*_qp_args(), None)
+
+
+def test_daqp_warm_started_at_its_working_set_only_checks_it():
+    """Given the working set of its own answer (-1 lower, +1 upper: DAQP's senses 3 and 1), DAQP returns the same
+    step, multipliers and working set after one iteration (the optimality check); from cold it takes four."""
+    solve = sqp.load_qp_solver("daqp")
+    d, y, active, cold = solve(*_qp_args(), None)
+    d_w, y_w, active_w, warm = solve(*_qp_args(), active)
+    np.testing.assert_array_equal(d_w, d)
+    np.testing.assert_array_equal(y_w, y)
+    assert active_w.tolist() == active.tolist() == _QP_ACTIVE
+    assert (cold, warm) == (4, 1)
+
+
+def test_a_daqp_failure_other_than_infeasibility_is_a_solver_error_naming_its_exit_flag():
+    """A non-convex QP (``B = -I``): DAQP's exit flag -5 becomes a one-line SolverError giving the flag."""
+    with pytest.raises(SolverError, match=r"^QP \(DAQP\): expected exit flag 1, got -5$"):
+        sqp.load_qp_solver("daqp")(*_qp_args(B=-np.eye(3)), None)
+
+
+def test_an_unknown_qp_solver_is_refused_with_the_names_it_takes():
+    """``[mpc] sqp_qp`` not in :data:`QP_SOLVERS`: a ParameterError naming the field, the names and the value."""
+    with pytest.raises(ParameterError) as info:
+        sqp.load_qp_solver("quadprog")
+    assert str(info.value) == "mpc.sqp_qp: expected one of 'daqp', 'piqp', got 'quadprog'"
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_qp_adapters_print_nothing(name, capfd):
+    """A QP solve writes nothing to stdout or stderr (PIQP is verbose unless told not to be)."""
+    sqp.load_qp_solver(name)(*_qp_args(), None)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+# ----------------------------------------------------------------------------- working sets across selections
+
+
+def test_the_working_set_carried_to_a_new_selection_keeps_the_bounds_and_the_rows_of_the_same_key():
+    """Bounds' entries are kept as they are; a row is -1 exactly when a row of the same key was in the working set
+    (new rows and rows that were inactive are 0, left-out rows are dropped)."""
+    old_keys = [("p", 3, 0), ("o", 4, 1, 0), ("T", 29)]
+    old = np.array([1, -1, 0, -1, 0, -1], np.int8)  # three bounds, then the three rows
+    keys = [("p", 2, 0), ("p", 3, 0), ("T", 29), ("o", 4, 1, 0)]
+    out = sqp._remap(keys, old_keys, old)
+    assert out.dtype == np.int8 and out.tolist() == [1, -1, 0, 0, -1, -1, 0]
+    assert sqp._remap(keys, None, old) is None and sqp._remap(keys, old_keys, None) is None
+    assert sqp._remap([], [], np.array([0, 1], np.int8)).tolist() == [0, 1]
+
+
+# ----------------------------------------------------------------------------- the QP of an iteration
+
+
+def _bare_run(name, st=None):
+    """A tick's SQP run on the three-robot problem, used for its QP step on small synthetic QPs."""
+    prob = _problem(0)
+    st = _settings(sqp_qp=name) if st is None else st
+    prob.select(np.zeros(prob.pred.P), st.prune)
+    best = SimpleNamespace(note=lambda x, always=False: 0.0)
+    return sqp._Run(prob, np.zeros(prob.pred.P), best, st, time.perf_counter() + 60.0, sqp.SQPState(name))
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_an_inconsistent_qp_takes_the_step_of_its_l1_elastic_form(name):
+    """``d >= 1`` in the radius 0.5: no step meets the row; the elastic QP ``min 0.5 d^2 + nu_e s``, ``d + s >= 1``
+    (``nu_e = sqp_elastic = 1e3`` far above the slope 0.5 of the cost at the radius) goes to the radius, leaves
+    the slack ``s = 0.5`` (the linearized violation returned), and is counted once per inconsistent QP."""
+    run = _bare_run(name)
+    run.radius = 0.5
+    args = (np.zeros(1), np.zeros(1), np.eye(1), np.array([-1.0]), np.eye(1), None)  # x, g, B, c, A, active
+    for count in (1, 2):
+        d, y, active, lin_violation = run.qp(*args)
+        np.testing.assert_allclose(d, [0.5], rtol=0, atol=_QP_TOL)
+        assert abs(lin_violation - 0.5) <= _QP_TOL
+        # the row's multiplier is the slack's price: nu_e plus the slack curvature times s
+        np.testing.assert_allclose(y, [1e3 + sqp._SLACK_REG * 0.5], rtol=1e-6)
+        assert active.dtype == np.int8 and len(active) == 2 and active[1] == -1  # the row in the working set
+        # d on its upper bound (the radius).  Not checked for PIQP: its multipliers of inactive bounds are 1e-6
+        # here (active ones 1e3), above the adapter's absolute 1e-9, so its working set counts both sides of the
+        # bound (0); nothing consumes PIQP's working set (PIQP takes no warm start)
+        if name == "daqp":
+            assert active[0] == 1
+        assert run.elastic == count
+
+
+def test_an_elastic_qp_reported_infeasible_is_a_solver_error_saying_so():
+    """The elastic QP always has a feasible point; a solver that reports otherwise ends the solve with a
+    SolverError whose message says which QP and why that is wrong."""
+    run = _bare_run("daqp")
+    run.state.solve_qp = lambda *args: None
+    with pytest.raises(SolverError, match=r"^QP: the l1-elastic subproblem was reported infeasible \(it has a "
+                                          r"feasible point\)$"):
+        run.qp(np.zeros(1), np.zeros(1), np.eye(1), np.array([-1.0]), np.eye(1), None)
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_the_qp_step_stops_at_the_nearer_of_the_gain_bound_and_the_trust_region(name):
+    """``-ub <= x + d <= ub`` and ``|d| <= radius``: from ``x = +-0.8 ub`` a cost pulling outwards takes the step
+    to the gain bound (0.2 ub, inside the radius 0.5 ub); from ``x = 0`` to the radius.  A consistent QP is not
+    elastic, and its linearized row ``c + A d >= 0`` (here ``d_1 >= 0.1``) holds after the step."""
+    run = _bare_run(name)
+    run.ub, run.radius = 1.0, 0.5
+    A, c = np.array([[0.0, 1.0]]), np.array([-0.1])  # the row d_1 >= 0.1, active: the cost pulls d_1 to 0
+    B, g1 = np.eye(2), 1.0  # d_1's cost 0.5 d_1^2 + d_1: its free minimum is -1, the row holds it at 0.1
+    for x0, g0, d0 in ((0.8, -10.0, 0.2), (-0.8, 10.0, -0.2), (0.0, -10.0, 0.5), (0.0, 10.0, -0.5)):
+        d, y, active, lin_violation = run.qp(np.array([x0, 0.0]), np.array([g0, g1]), B, c, A, None)
+        np.testing.assert_allclose(d, [d0, 0.1], rtol=0, atol=_QP_TOL)
+        np.testing.assert_allclose(y, [0.1 + g1], rtol=0, atol=_QP_TOL)  # d_1 + g_1 = y on the active row
+        assert lin_violation <= _QP_TOL
+        assert active.dtype == np.int8 and active.tolist() == [int(np.sign(d0)), 0, -1]
+    assert run.elastic == 0
+
+
+# ----------------------------------------------------------------------------- the model of each QP
+
+
+def test_the_sqp_cost_is_scaled_to_one_at_the_warm_start():
+    """The merit's ``J / J_0``: the cost the SQP evaluates is 1 at the warm start ``x0`` and ``J(x) / J(x0)``
+    elsewhere, counted once per evaluation."""
+    run = _bare_run("daqp")
+    x0, x1 = np.zeros(run.prob.pred.P), np.full(run.prob.pred.P, 0.1)
+    J0, J1 = run.prob.objective_value(x0), run.prob.objective_value(x1)
+    assert J0 > run.prob.w_stage * run.prob.pred.n * run.prob.pred.H * 1e-6  # above the floor below
+    assert run.value(x0)[0] == pytest.approx(1.0, rel=1e-14)
+    assert run.value(x1)[0] == pytest.approx(J1 / J0, rel=1e-14)
+    assert run.evals == 2
+
+
+def test_the_sqp_cost_scale_has_a_floor_of_a_1mm_error_on_every_robot_over_the_horizon():
+    """A warm start of zero cost (no error, K = 0): the cost is divided by ``w_stage N H (1 mm)^2`` instead, as
+    for SLSQP, so that a gain's penalty is still seen."""
+    _, prob, _ = _pair(errors=np.zeros((2, 2)), separation=1.5, penalty=1e-3)
+    st = _settings(prune=0.05)
+    x0, x1 = np.zeros(4), np.array([0.3, -0.2, 0.1, 0.05])
+    prob.select(x0, st.prune)
+    assert prob.objective_value(x0) == 0.0
+    run = sqp._Run(prob, x0, None, st, time.perf_counter() + 60.0, sqp.SQPState("daqp"))
+    floor = prob.w_stage * 2 * prob.pred.H * 1e-3**2  # N = 2 robots, H = 12 ticks
+    assert run.value(x1)[0] == pytest.approx(prob.objective_value(x1) / floor, rel=1e-12)
+
+
+def test_the_qp_model_is_the_damped_gauss_newton_model_of_the_scaled_cost():
+    """``g = grad J / J_0``, ``B = B_GN / J_0 + sqp_reg max(max_i B_ii, 1) I`` (Levenberg-Marquardt damping
+    relative to the largest diagonal entry, at least ``sqp_reg``), ``A`` the selected rows' Jacobian; each model
+    counted once."""
+    run = _bare_run("daqp")
+    prob, reg = run.prob, run.st.sqp_reg
+    x = np.random.default_rng(0).normal(scale=0.3, size=prob.pred.P)
+    J0 = prob.objective_value(np.zeros(prob.pred.P))
+    g_gn, B_gn = sqp.gauss_newton(prob, x)
+    for factor in (1.0, 1e-9):  # the largest diagonal entry of B_GN / J_0 is about 27, then below 1
+        run.jscale = factor / J0
+        g, B, A = run.model(x)
+        Bs = B_gn * run.jscale
+        assert (Bs.diagonal().max() > 1.0) == (factor == 1.0)
+        damping = reg * max(Bs.diagonal().max(), 1.0)
+        np.testing.assert_allclose(g, g_gn * run.jscale, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(B, Bs + damping * np.eye(len(x)), rtol=1e-12, atol=1e-15 * damping)
+        np.testing.assert_array_equal(A, prob.constraints_jac(x))
+    assert run.models == 2
+
+
+def test_state_blocks_are_the_coupling_blocks_of_each_parameter_structure_computed_once():
+    """``SQPState.blocks`` answers :func:`coupling_blocks` of the predictor it is given (a different coupling
+    structure, a different answer) and computes them once per structure."""
+    state = sqp.SQPState("daqp")
+    coupled, alone = _problem(0).pred, _pair()[1].pred  # robots {0, 1} and {2}; the pair {0, 1}
+    for pred in (coupled, alone):
+        out = state.blocks(pred)
+        want = sqp.coupling_blocks(pred)
+        assert [(r.tolist(), p.tolist()) for r, p in out] == [(r.tolist(), p.tolist()) for r, p in want]
+        assert state.blocks(pred) is out
+
+
+# ----------------------------------------------------------------------------- what a tick reports and carries
+
+
+def _hold(prob):
+    """Scaled gains of ``K_ii = -lambda = 10 1/s``, no coupling: every error kept where it is (feasible here)."""
+    p = prob.pred.params
+    return np.where(p[:, 1] == p[:, 2], 10.0 / prob.scale, 0.0)
+
+
+class _Recorder:
+    """Wraps the QP solver of ``state`` and the SQP's model, QP step, trial and solves: records, in order, what
+    each was given and answered (``events``), and every solver call (``solver_calls``: its warm start and result)."""
+
+    def __init__(self, monkeypatch, state):
+        self.solver_calls, self.events, self.solves, self.models, self.values = [], [], [], 0, 0
+        self.keys = None  # the rows of the QP being solved
+        real_solver, real_model, real_qp = state.solve_qp, sqp._Run.model, sqp._Run.qp
+        real_trial, real_solve, real_gn, real_value = sqp._trial, sqp._solve_selected, sqp.gauss_newton, sqp._Run.value
+
+        def solver(B, g, A, lo_A, lo, hi, active):
+            res = real_solver(B, g, A, lo_A, lo, hi, active)
+            self.solver_calls.append((None if active is None else active.copy(), res, self.keys))
+            return res
+
+        def model(run, x):
+            out = real_model(run, x)
+            self.events.append(dict(kind="model", g=out[0].copy(), B=out[1].copy()))
+            return out
+
+        def qp(run, x, g, B, c, A, active):
+            radius, soc, self.keys = run.radius, run.soc, list(run.keys)
+            out = real_qp(run, x, g, B, c, A, active)
+            self.events.append(dict(kind="qp", x=x.copy(), c=c.copy(), A=A.copy(), d=out[0].copy(),
+                                    y=out[1].copy(), lin_viol=out[3], radius=radius, soc=soc, keys=self.keys,
+                                    active=None if active is None else active.copy(), act=out[2].copy()))
+            return out
+
+        def trial(run, x, d, J, c, viol, predicted):
+            out = real_trial(run, x, d, J, c, viol, predicted)
+            self.events.append(dict(kind="trial", d=d.copy(), J=J, viol=viol, predicted=predicted, nu=run.nu,
+                                    ratio=out[0], xt=out[1].copy(), ct=out[3].copy(), soc=run.soc))
+            return out
+
+        def solve(run, x, info):
+            keys = sqp._row_keys(run.prob)
+            old = None if run.keys is None else (list(run.keys), run.active.copy())
+            entry = dict(first_call=len(self.solver_calls), first_event=len(self.events), keys=keys, old=old,
+                         run=run, x=x.copy())
+            self.solves.append(entry)
+            out = real_solve(run, x, info)
+            entry.update(last_event=len(self.events), out=(out[0].copy(), out[1]))
+            return out
+
+        def gauss_newton(*args):
+            self.models += 1
+            return real_gn(*args)
+
+        def value(run, x):
+            self.values += 1
+            return real_value(run, x)
+
+        state.solve_qp = solver
+        for name, f in (("model", model), ("qp", qp), ("value", value)):
+            monkeypatch.setattr(sqp._Run, name, f)
+        for name, f in (("_trial", trial), ("_solve_selected", solve), ("gauss_newton", gauss_newton)):
+            monkeypatch.setattr(sqp, name, f)
+
+    def of(self, kind):
+        return [e for e in self.events if e["kind"] == kind]
+
+
+def _recorded_tick(monkeypatch, prob, st, x0, info=None, state=None):
+    """``minimize_sqp`` from ``x0`` with a :class:`_Recorder`: ``(status, x, info, recorder, state)``."""
+    state = sqp.SQPState(st.sqp_qp) if state is None else state
+    rec = _Recorder(monkeypatch, state)
+    prob.select(x0, st.prune)
+    best = _BestFeasible(prob, st.feas_tol)
+    best.note(x0, always=True)
+    info = {} if info is None else info
+    status, x = sqp.minimize_sqp(prob, x0, best, st, time.perf_counter() + 60.0, info, state)
+    return status, x, info, rec, state
+
+
+_COUNTS = {  # (seed, settings, warm start, (elastic QPs, corrections, extensions) at least)
+    "no elastic": (0, dict(), "zero", (0, 0, 0)),
+    "small radius": (0, dict(sqp_radius=0.05, sqp_maxiter=3), "zero", (1, 0, 0)),
+    "small gain bound": (0, dict(gain_bound=2.0), "zero", (1, 1, 0)),  # the radius shrinks below sqp_tol
+    "extension": (0, dict(prune=0.0, sqp_tol=1e-6), "hold", (0, 0, 1)),  # no row selected at the start
+    "extension of a selection": (0, dict(prune=0.03, sqp_tol=1e-6), "hold", (0, 0, 1)),  # three rows at the start
+    "corrections": (1, dict(gain_bound=4.0, sqp_tol=1e-6), "zero", (1, 2, 0)),
+}
+
+
+@pytest.mark.parametrize("case", list(_COUNTS))
+def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case):
+    """``nit`` QP steps (added to what ``info`` held), ``soc`` corrections, ``elastic`` inconsistent QPs (each
+    solved again in elastic form): the solver is called ``nit + soc + elastic`` times, ``qp_iter`` is the sum of
+    its iterations, ``models`` the Gauss-Newton models built, ``n_eval_sqp`` the cost evaluations, ``extended``
+    the extensions of the selection inside the solves, ``radius`` the trust region at the end."""
+    seed, over, start, (n_elastic, n_soc, n_extended) = _COUNTS[case]
+    prob, st = _problem(seed), _settings(**over)
+    x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0, info={"nit": 5})
+    assert status is None
+    run = rec.solves[0]["run"]
+    inconsistent = sum(call[1] is None for call in rec.solver_calls)
+    assert info["elastic"] == inconsistent == run.elastic
+    assert len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] == run.iters + run.soc + run.elastic
+    assert len(rec.of("qp")) == run.iters + run.soc
+    assert info["qp_iter"] == sum(call[1][3] for call in rec.solver_calls if call[1] is not None)
+    assert info["models"] == rec.models == run.models
+    assert info["n_eval_sqp"] == rec.values == run.evals
+    qp_rows = [e["keys"] for e in rec.of("qp")]
+    assert info["extended"] == run.extended == sum(k != k_prev for k, k_prev in zip(qp_rows[1:], qp_rows[:-1]))
+    assert info["radius"] == run.radius
+    assert (info["elastic"] >= n_elastic and info["soc"] >= n_soc and info["extended"] >= n_extended
+            and (info["elastic"] > 0) == (n_elastic > 0) and (info["soc"] > 0) == (n_soc > 0))
+    if case == "small gain bound":
+        assert info["radius"] < st.sqp_tol
+        assert info["sqp_message"] == "trust region below sqp_tol: no decrease of the l1 merit"
+
+
+@pytest.mark.parametrize("case", ["two solves", "extension inside a solve"])
+def test_each_qp_is_warm_started_with_the_working_set_of_the_last_step_and_the_tick_with_the_last_ticks_rows(
+        monkeypatch, case):
+    """Remark 1's warm start: the tick's first QP gets the rows the state expects active (``SQPState.guess``);
+    every later QP the working set of the QP whose step was taken (or that QP's own warm start, after a rejected
+    step), carried to the rows of the current selection when it changed (a repeated solve, or an extension inside
+    a solve); the state keeps the rows of the last working set, one tick earlier.  Cases: two solves of two QPs
+    (``sqp_maxiter = 2``, the first ending infeasible); a feasible start with no row selected (``prune = 0``)
+    where the selection is extended after a step."""
+    if case == "two solves":
+        prob, st, x0 = _problem(0), _settings(sqp_maxiter=2), None
+    else:
+        prob, st = _problem(0), _settings(prune=0.0, sqp_tol=1e-6, sqp_maxiter=10)
+        x0 = _hold(prob)
+    x0 = np.zeros(prob.pred.P) if x0 is None else x0
+    state = sqp.SQPState("daqp")
+    prob.select(x0, st.prune)
+    keys0 = sqp._row_keys(prob)
+    expected_rows = set(keys0[::7]) if keys0 else set()  # some rows expected active: a guess that is not empty
+    state.next_active = frozenset(expected_rows | {("p", 99, 0)})  # and a row this tick does not have
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0, state=state)
+    calls = rec.solver_calls  # (warm start given, result, rows) of each QP: none elastic here, one call per QP
+    assert status is None and info["elastic"] == 0 and len(calls) == info["nit"]
+    if case == "two solves":
+        assert len(rec.solves) == 2 and info["extended"] == 0
+    else:
+        assert len(rec.solves) == 1 and info["extended"] == 1 and not keys0
+    P = prob.pred.P
+    assert calls[0][0] is not None and calls[0][0].tolist() == [0] * P + [-int(k in expected_rows) for k in keys0]
+    changed = 0
+    for (active, _, keys), (active_prev, res_prev, keys_prev) in zip(calls[1:], calls[:-1]):
+        # the previous QP's working set (its step taken) or its warm start (its step rejected), on these rows
+        options = [sqp._remap(keys, keys_prev, a) for a in (res_prev[2], active_prev)]
+        assert active is not None and any(np.array_equal(active, o) for o in options)
+        assert active.dtype == np.int8
+        changed += keys != keys_prev
+    assert changed == info["extended"]  # the selection changed only where it was extended
+    run = rec.solves[0]["run"]
+    expected = {(k[0], k[1] - 1) + k[2:] for k, a in zip(run.keys, run.active[P:]) if a}
+    assert expected and state.next_active == expected
+
+
+# ----------------------------------------------------------------------------- the iteration
+
+
+def test_a_trial_point_is_clipped_to_the_gain_bound_and_rated_by_actual_over_predicted_merit_decrease():
+    """``x_t = clip(x + d, -ub, ub)``; ratio = ``(J + nu ||c^-||_1 - J_t - nu ||c_t^-||_1) / predicted`` on the
+    scaled cost, with the selected rows at ``x_t``."""
+    run = _bare_run("daqp")
+    prob, P = run.prob, run.prob.pred.P
+    run.nu, predicted = 3.0, 0.7
+    x = np.zeros(P)
+    d = np.where(np.arange(P) % 2 == 0, 2.0 * run.ub, -0.1)  # every second gain past the bound
+    J, c = run.value(x)
+    viol = sqp._violation1(c)
+    ratio, xt, Jt, ct = sqp._trial(run, x, d, J, c, viol, predicted)
+    np.testing.assert_array_equal(xt, np.where(np.arange(P) % 2 == 0, run.ub, -0.1))
+    assert Jt == pytest.approx(prob.objective_value(xt) / prob.objective_value(x), rel=1e-14)
+    np.testing.assert_array_equal(ct, prob.constraints(xt))
+    want = ((J + 3.0 * viol) - (Jt + 3.0 * float(np.maximum(-ct, 0.0).sum()))) / predicted
+    assert viol > 0 and ratio == pytest.approx(want, rel=1e-12)
+
+
+def test_with_no_row_selected_the_sqp_minimizes_the_gain_penalty_alone():
+    """Errors zero on both robots, far apart: no row of Eqs. (23)-(25) is selected and the cost is the penalty
+    ``w_K ||K||^2``, a quadratic the Gauss-Newton model is exact for; the SQP goes to ``K = 0`` (each step leaves
+    ``sqp_reg`` of the gains, 1e-3: five steps from 0.3 reach 1e-13 or below)."""
+    _, prob, _ = _pair(errors=np.zeros((2, 2)), separation=1.5, penalty=1e-3)
+    st = _settings(prune=0.05)
+    x0 = np.array([0.3, -0.2, 0.1, 0.05])
+    status, x, best, info = _run(prob, x0, st)
+    assert prob.n_selected == 0 and status is None
+    assert np.abs(x).max() <= 1e-12 and info["elastic"] == 0
+    assert best.x is not None and np.abs(best.x).max() <= 1e-12
+
+
+def test_with_no_row_selected_a_small_step_as_predicted_ends_the_solve():
+    """The same penalty-only problem in a radius of 0.01 with ``sqp_tol = 0.02``: the first step goes to the radius
+    (so it is no KKT point), is small and as predicted (the model is exact up to the damping), and the solve ends
+    there, feasible, after one QP."""
+    _, prob, _ = _pair(errors=np.zeros((2, 2)), separation=1.5, penalty=1e-3)
+    st = _settings(prune=0.05, sqp_radius=0.01, sqp_tol=0.02)
+    x0 = np.array([0.3, -0.2, 0.1, 0.05])
+    status, x, best, info = _run(prob, x0, st)
+    assert prob.n_selected == 0 and status is None and info["nit"] == 1 and info["n_eval_sqp"] == 2
+    assert np.abs(x - x0).max() == pytest.approx(0.01, rel=1e-12) and np.all(np.abs(x) < np.abs(x0))
+
+
+def test_a_solve_started_at_a_kkt_point_takes_one_qp_and_evaluates_no_trial_point():
+    """From the answer of a tight solve (step 1e-10) the first QP's step is below ``sqp_tol``, the rows hold,
+    and the step is inside the trust region: the KKT test stops at once, with the start as the answer."""
+    prob = _problem(0)
+    _, x_star, _, _ = _run(prob, np.zeros(prob.pred.P), _settings())
+    prob = _problem(0)
+    status, x, best, info = _run(prob, x_star, _settings(sqp_tol=1e-6))
+    assert status is None and info["nit"] == 1 and info["n_eval_sqp"] == 1 and info["models"] == 1
+    np.testing.assert_array_equal(x, x_star)
+
+
+_TICKS = {  # (seed, settings, warm start): the iterations these exercise
+    "infeasible start": (0, dict(), "zero"),  # large multipliers, every step taken
+    "feasible start": (1, dict(), "hold"),  # multipliers below 0.5 on the first QP
+    "small radius": (0, dict(sqp_radius=0.05, sqp_maxiter=3), "zero"),  # elastic QPs, the radius doubling
+    "small gain bound": (0, dict(gain_bound=2.0), "zero"),  # corrections, rejected steps, the radius shrinking
+    "radius above the bound": (0, dict(gain_bound=2.0, sqp_radius=0.201), "zero"),  # the doubling capped at 2 ub
+    "corrections that help": (1, dict(gain_bound=4.0, sqp_tol=1e-6), "zero"),  # three steps saved by a correction
+}
+
+
+def _iterations(events):
+    """The recorded ``events`` of one solve grouped by iteration: its model, QP, trials and correction."""
+    iterations, model, nu, main_trial_soc = [], None, 0.0, None
+    for e in events:
+        if e["kind"] == "model":
+            model = e
+        elif e["kind"] == "qp" and main_trial_soc is not None and e["soc"] > main_trial_soc:  # a correction
+            iterations[-1]["soc_qp"], main_trial_soc = e, None
+        elif e["kind"] == "qp":  # the iteration's QP
+            nu, main_trial_soc = max(nu, 2.0 * float(e["y"].max(initial=0.0))), None
+            iterations.append(dict(qp=e, g=model["g"], B=model["B"], nu=nu, trials=[], soc_qp=None))
+        else:
+            main_trial_soc = e["soc"] if not iterations[-1]["trials"] else None
+            iterations[-1]["trials"].append(e)
+    return iterations
+
+
+def _ratio_and_point(it):
+    """The ratio and point an iteration goes on with: its correction's when that rated better."""
+    main = it["trials"][0]
+    if it["soc_qp"] is not None and it["trials"][1]["ratio"] > main["ratio"]:
+        return it["trials"][1]["ratio"], it["trials"][1]["xt"], True
+    return main["ratio"], main["xt"], False
+
+
+@pytest.mark.parametrize("case", list(_TICKS))
+def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_ratio(monkeypatch, case):
+    """Each step's predicted decrease is that of the QP model on the l1 merit,
+    ``-(g'd + d'Bd / 2) + nu (||c^-||_1 - ||(c + A d)^-||_1)``, with ``nu`` twice the largest QP multiplier so
+    far (the least weight of an exact penalty, never decreasing); a second-order correction is rated against the
+    same prediction.  The radius then becomes ``0.25 |d|_inf`` below a ratio of 0.25, doubles (at most to twice
+    the gain bound) above 0.75 when the step reached it, and stays otherwise (Nocedal & Wright, Alg. 4.1)."""
+    seed, over, start = _TICKS[case]
+    prob, st = _problem(seed), _settings(**over)
+    x0 = np.zeros(prob.pred.P) if start == "zero" else _hold(prob)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
+    ub = st.gain_bound / prob.scale
+    iterations = _iterations(rec.events)
+    assert len(iterations) == info["nit"]
+    radii = [it["qp"]["radius"] for it in iterations[1:]] + [info["radius"]]
+    for it, r_next in zip(iterations, radii):
+        qp, trials, r = it["qp"], it["trials"], it["qp"]["radius"]
+        step = float(np.abs(qp["d"]).max())
+        if not trials:  # stopped at the KKT test, before any trial
+            assert r_next == r
+            continue
+        main = trials[0]
+        np.testing.assert_array_equal(main["d"], qp["d"])
+        assert main["nu"] == it["nu"]
+        d, g, B = qp["d"], it["g"], it["B"]
+        want = -(g @ d + 0.5 * d @ (B @ d)) + it["nu"] * (main["viol"] - qp["lin_viol"])
+        assert main["predicted"] == pytest.approx(want, rel=1e-12, abs=1e-15)
+        if it["soc_qp"] is not None:
+            assert len(trials) == 2 and trials[1]["predicted"] == main["predicted"]
+            np.testing.assert_array_equal(trials[1]["d"], it["soc_qp"]["d"])
+        ratio = _ratio_and_point(it)[0]
+        if ratio < 0.25:
+            assert r_next == 0.25 * step
+        elif ratio > 0.75 and step >= 0.99 * r:
+            assert r_next == min(2.0 * r, 2.0 * ub)
+        else:
+            assert r_next == r
+
+
+_STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6), "hold"),
+          "maxiter": (0, dict(sqp_maxiter=2, sqp_tol=1e-6), "zero"),
+          "small step as predicted": (0, dict(sqp_tol=1e-2), "zero"),
+          "small step as predicted, feasible start": (1, dict(sqp_tol=0.1), "hold"),
+          "small step at the trust region": (0, dict(sqp_tol=0.1, sqp_radius=0.02), "hold"),
+          "extension of a selection": (0, dict(prune=0.03, sqp_tol=1e-6), "hold"),  # three rows selected at first
+          "most violated row selected": (0, dict(prune=0.03, sqp_tol=1e-6), "zero"),
+          # every second tick selected: left-out rows violated, less than a selected one
+          "most violated row selected, thinned": (0, dict(prune=0.0, sqp_tol=1e-6, thin=2), "zero")}
+# how each case's solves end (and whether the selection is extended on the way)
+_STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"kkt"}, "small radius": {"maxiter"},
+               "small gain bound": {"radius"}, "radius above the bound": {"radius"}, "corrections that help": {"kkt"},
+               "extension inside a solve": {"extended", "kkt"}, "maxiter": {"maxiter"},
+               "small step as predicted": {"done"}, "small step as predicted, feasible start": {"done"},
+               "small step at the trust region": {"done"},  # a step that reached the radius is no KKT point
+               "extension of a selection": {"extended", "kkt"}, "most violated row selected": {"kkt"},
+               "most violated row selected, thinned": {"kkt"}}
+
+
+@pytest.mark.parametrize("case", list(_STOPS))
+def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_radius_or_maxiter(monkeypatch, case):
+    """The stopping rules of a solve, iteration by iteration: at the KKT test (rows hold, step inside the trust
+    region, step or predicted decrease at most ``sqp_tol``) before any trial, converged at ``x``; after a step
+    taken that was small, rated within 0.5 of 1 and feasible on the selected and then the full set, converged at
+    the new point; after a rejected step (ratio below 1e-4) that left the radius below ``sqp_tol``, not converged;
+    else at ``sqp_maxiter`` QPs, not converged.  A step is taken when its ratio is at least 1e-4, and a rejected
+    step whose rows came out worse than linearized gets one correction: the QP again, warm-started with the
+    step's working set, with the rows shifted by ``c(x + d) - A d``.  The selection is extended only at a point
+    infeasible on the full set by more than ``feas_tol`` and than on the selected rows."""
+    seed, over, start = _STOPS[case]
+    over = dict(over)
+    prob, thin = _problem(seed), over.pop("thin", 1)
+    prob.thin, st = thin, _settings(**over)
+    x0 = np.zeros(prob.pred.P) if start == "zero" else _hold(prob)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
+    stops = set()
+    for solve in rec.solves:
+        run, (x_out, converged) = solve["run"], solve["out"]
+        iterations = _iterations(rec.events[solve["first_event"]:solve["last_event"]])
+        x_k = solve["x"]
+        for k, it in enumerate(iterations):
+            last, qp = k == len(iterations) - 1, it["qp"]
+            np.testing.assert_array_equal(qp["x"], x_k)
+            d, g, B = qp["d"], it["g"], it["B"]
+            step, decrease = float(np.abs(d).max()), -float(g @ d + 0.5 * d @ (B @ d))
+            J = prob.objective_value(qp["x"]) * run.jscale
+            small = step <= st.sqp_tol or abs(decrease) <= st.sqp_tol * J
+            if float((-qp["c"]).max(initial=0.0)) <= st.feas_tol and step < 0.99 * qp["radius"] and small:
+                assert last and not it["trials"] and converged
+                np.testing.assert_array_equal(x_out, x_k)
+                stops.add("kkt")
+                continue
+            main = it["trials"][0]
+            worse = float(np.maximum(-main["ct"], 0.0).sum()) > qp["lin_viol"]
+            assert (it["soc_qp"] is not None) == (main["ratio"] < 1e-4 and worse)
+            if it["soc_qp"] is not None:
+                np.testing.assert_allclose(it["soc_qp"]["c"], main["ct"] - qp["A"] @ d, rtol=1e-12, atol=1e-15)
+                np.testing.assert_array_equal(it["soc_qp"]["active"], qp["act"])
+            ratio, xt, corrected = _ratio_and_point(it)
+            done = (small and abs(main["ratio"] - 1.0) <= 0.5 and float((-main["ct"]).max(initial=0.0)) <= st.feas_tol
+                    and not corrected)
+            r_next = iterations[k + 1]["qp"]["radius"] if not last else run.radius
+            if ratio < 1e-4:
+                x_next = x_k
+                if r_next < st.sqp_tol:
+                    assert last and not converged
+                    assert info["sqp_message"] == "trust region below sqp_tol: no decrease of the l1 merit"
+                    stops.add("radius")
+            else:
+                x_next = xt
+                v = prob.violation(xt)
+                if done and v <= st.feas_tol:
+                    assert last and converged
+                    stops.add("done")
+                if not last and iterations[k + 1]["qp"]["keys"] != qp["keys"]:  # the selection was extended
+                    assert v > st.feas_tol and v > float((-main["ct"]).max(initial=0.0))
+                    stops.add("extended")
+            if last and not ({"kkt", "radius", "done"} & stops):
+                assert len(iterations) == st.sqp_maxiter and not converged
+                stops.add("maxiter")
+            if last:
+                np.testing.assert_array_equal(x_out, x_next)
+            x_k = x_next
+    assert stops == _STOP_KINDS[case]
+
+
+def test_a_rejected_step_keeps_the_point_and_its_model_and_shrinks_the_radius(monkeypatch):
+    """The first trial rated as an increase of the merit (ratio -1, injected; its rows no worse than linearized,
+    so no correction): the next QP is solved at the same point with the same model (no new Gauss-Newton model)
+    in the radius ``0.25 |d|_inf``, and the solve goes on to its KKT point."""
+    real_trial, rated = sqp._trial, []
+
+    def first_rejected(run, x, d, J, c, viol, predicted):
+        out = real_trial(run, x, d, J, c, viol, predicted)
+        rated.append(out[0])
+        return ((-1.0,) + out[1:]) if len(rated) == 1 else out
+
+    monkeypatch.setattr(sqp, "_trial", first_rejected)
+    prob, st = _problem(0), _settings()
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, np.zeros(prob.pred.P))
+    first, second = _iterations(rec.events)[:2]
+    assert first["trials"][0]["ratio"] == -1.0 and first["soc_qp"] is None
+    np.testing.assert_array_equal(second["qp"]["x"], first["qp"]["x"])
+    kinds = [e["kind"] for e in rec.events]
+    assert kinds[:4] == ["model", "qp", "trial", "qp"]  # no model between the two QPs
+    assert second["qp"]["radius"] == 0.25 * float(np.abs(first["qp"]["d"]).max())
+    assert status is None and rec.solves[0]["out"][1] and prob.violation(x) <= st.feas_tol
+
+
+# ----------------------------------------------------------------------------- the solves of a tick
+
+
+@pytest.mark.parametrize("restarts", [0, 1, 2])
+def test_an_answer_infeasible_with_no_row_left_to_add_is_solved_again_from_it_restarts_times(monkeypatch,
+                                                                                              restarts):
+    """A gain bound of 2 1/s leaves Eq. (24) violated whatever the gains: every solve ends infeasible and not
+    converged with every violated row selected, and is repeated from its last iterate ``restarts`` times."""
+    prob, st = _problem(0), _settings(gain_bound=2.0, restarts=restarts)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, np.zeros(prob.pred.P))
+    assert status is None and info["extended"] == 0
+    assert len(rec.solves) == restarts + 1
+    for solve in rec.solves:
+        assert not solve["out"][1] and prob.violation(solve["out"][0]) > st.feas_tol
+    for before, after in zip(rec.solves[:-1], rec.solves[1:]):
+        np.testing.assert_array_equal(after["x"], before["out"][0])
+    np.testing.assert_array_equal(x, rec.solves[-1]["out"][0])
+
+
+@pytest.mark.parametrize("error", [SolverError("QP (DAQP): expected exit flag 1, got -5"), ValueError("bad shape"),
+                                   np.linalg.LinAlgError("singular"), FloatingPointError("overflow")])
+def test_a_failing_qp_solver_ends_the_tick_as_a_solver_error_naming_the_exception(error):
+    """Whatever the QP solver raises of these, the tick's status is ``"solver-error"``, ``info["exception"]``
+    is ``"Type: message"``, the answer is the last iterate (here the warm start), no QP is counted."""
+    prob, st = _problem(0), _settings()
+    x0 = np.zeros(prob.pred.P)
+    state = sqp.SQPState("daqp")
+
+    def failing(*args):
+        raise error
+
+    state.solve_qp = failing
+    prob.select(x0, st.prune)
+    best = _BestFeasible(prob, st.feas_tol)
+    best.note(x0, always=True)
+    info = {}
+    status, x = sqp.minimize_sqp(prob, x0, best, st, time.perf_counter() + 60.0, info, state)
+    assert status == "solver-error" and info["exception"] == f"{type(error).__name__}: {error}"
+    np.testing.assert_array_equal(x, x0)
+    assert info["nit"] == 0 and info["qp_iter"] == 0
+
+
+def test_a_state_without_warm_start_guesses_nothing_and_keeps_nothing():
+    """``warm = False``: no warm start for a tick's first QP and no rows kept; with ``warm`` the guess is int8,
+    and a tick without a working set (none solved) leaves nothing for the next; the state names its QP solver,
+    DAQP with the warm start by default."""
+    default = sqp.SQPState()
+    assert default.qp == "daqp" and default.warm is True
+    keys, active = [("p", 5, 0), ("T", 29)], np.array([0, -1, -1], np.int8)
+    cold = sqp.SQPState("daqp", warm=False)
+    cold.remember(keys, active)
+    assert cold.next_active == frozenset() and cold.guess([("p", 4, 0)], 1) is None and cold.qp == "daqp"
+    warm = sqp.SQPState("daqp")
+    warm.remember(keys, active)
+    guess = warm.guess([("T", 28), ("p", 4, 0)], 1)
+    assert guess.dtype == np.int8 and guess.tolist() == [0, -1, -1]
+    for k, a in ((keys, None), (None, active)):
+        warm.remember(k, a)
+        assert warm.next_active == frozenset() and warm.guess([("p", 4, 0)], 1).tolist() == [0, 0]
+
+
+@pytest.mark.xfail(strict=True, reason="the clipped start sits on the gain bound in every diagonal entry, and DAQP "
+                   "reports cycling (exit flag -2) on that degenerate QP: an open finding, tests/MUTATION.md")
+def test_a_warm_start_past_the_gain_bound_is_clipped_into_it_not_a_solver_error():
+    """The hold start ``K_ii = 10 1/s`` with ``gain_bound = 2 1/s``: the SQP starts from the clipped point
+    (as SLSQP does with its bounds) and its answer keeps the bound; it is not refused as an infeasible QP."""
+    prob, st = _problem(0), _settings(gain_bound=2.0)
+    status, x, best, info = _run(prob, _hold(prob), st)
+    assert status is None and "exception" not in info, info.get("exception")
+    assert np.abs(prob.scale * x).max() <= 2.0 * (1 + 1e-12)
+
+
+def test_a_tick_whose_first_qp_fails_leaves_no_working_set_for_the_next():
+    """A solver error before any QP was solved: the guess of this tick is not carried to the next one as if it
+    had been a solved working set (the next tick starts cold)."""
+    prob, st = _problem(0), _settings()
+    x0 = np.zeros(prob.pred.P)
+    state = sqp.SQPState("daqp")
+    state.next_active = frozenset({("p", 5, 0, 1)})
+
+    def failing(*args):
+        raise SolverError("QP (DAQP): expected exit flag 1, got -5")
+
+    state.solve_qp = failing
+    status, x, best, info = _run(prob, x0, st, state)
+    assert status == "solver-error" and state.next_active == frozenset()
