@@ -193,7 +193,7 @@ def test_fate_spread_bounds_what_the_unreported_intervals_applied(seed):
     (a lost plan, the older plan's entry in force instead)."""
     loss = LossModel.gilbert_elliott_from_mean(0.10, 3.0)
     sc = _scenario("packetized", loss)
-    acc = _Spreads(make_controller("mpc", sc, setting="corrected"))
+    acc = _Spreads(make_controller("mpc", sc, setting="corrected", fate_margin=True))
     world = build_world(sc, seed=seed)
     res = simulate(sc, acc, world, duration=3.5)  # the first conflict: plans that differ from tick to tick
     assert res.aborted is None
@@ -211,8 +211,8 @@ def test_fate_spread_bounds_what_the_unreported_intervals_applied(seed):
 
 
 def test_fate_spread_is_zero_on_the_paper_protocol_and_the_margin_only_where_plans_can_be_lost():
-    """The paper protocol has no plan ids (nothing to bound); the corrected MPC adds the fate margin only on a
-    packetized network that can lose or delay a plan, and the paper setting never does."""
+    """The paper protocol has no plan ids (nothing to bound); ``fate_margin`` (off by default, in both settings)
+    adds the margin only on a packetized network that can lose or delay a plan."""
     from reference.error_dynamics import zoh_discretize
     from reference.estimation import DelayedErrors
 
@@ -220,14 +220,15 @@ def test_fate_spread_is_zero_on_the_paper_protocol_and_the_margin_only_where_pla
     est.record_sent(0, np.ones((2, 2)), np.ones(2, bool))
     assert np.array_equal(est.fate_spread(1), np.zeros(2))
     lossy = LossModel.gilbert_elliott_from_mean(0.05, 3.0)
-    cases = [("packetized", lossy, "corrected", True), ("packetized", 0.0, "corrected", False),
-             ("paper", lossy, "corrected", False), ("packetized", lossy, "paper", False)]
-    for protocol, loss, setting, expected in cases:
+    cases = [("packetized", lossy, "corrected", True, True), ("packetized", 0.0, "corrected", True, False),
+             ("paper", lossy, "corrected", True, False), ("packetized", lossy, "corrected", None, False),
+             ("packetized", lossy, "paper", None, False)]
+    for protocol, loss, setting, on, expected in cases:
         sc = _scenario(protocol, loss)
-        ctrl = make_controller("mpc", sc, setting=setting)
+        ctrl = make_controller("mpc", sc, setting=setting, **({} if on is None else {"fate_margin": on}))
         res = simulate(sc, ctrl, build_world(sc, seed=1), duration=0.05)
         assert res.aborted is None
-        assert ctrl._fate_margin is expected, (protocol, loss, setting)
+        assert ctrl._fate_margin is expected, (protocol, loss, setting, on)
 
 
 @pytest.mark.parametrize("spread", [0.001, 0.3])
@@ -240,7 +241,7 @@ def test_fate_margin_enlarges_the_radii_and_is_given_up_only_where_nothing_is_fe
 
     monkeypatch.setattr(DelayedErrors, "fate_spread", lambda self, k: np.full(self.n, spread))
     sc = _scenario("packetized", LossModel.gilbert_elliott_from_mean(0.05, 3.0))
-    ctrl = make_controller("mpc", sc, setting="corrected", time_budget=60.0)  # only the evaluation budget binds
+    ctrl = make_controller("mpc", sc, setting="corrected", fate_margin=True, time_budget=60.0)  # no wall-time cap
     rc1, rc2, margin = ctrl.rc1, ctrl.rc2, ctrl.settings.margin
     radii = []
     ctrl.observer = lambda k, prob, shifted, x, status: radii.append((prob.rc1, prob.rc2, status))

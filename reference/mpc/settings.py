@@ -134,8 +134,8 @@ class MPCSettings:
     gain_penalty: float = option(1e-7, doc="weight rho of ||K||_F^2 per second of use", unit="s^2", lo=0.0)
     gain_bound: float = option(40.0, doc="bound on every |K_ij|", unit="1/s", lo=0.0, lo_open=True)
     margin: float = option(0.01, doc="added to Rc1 and Rc2 in the predicted constraints", unit="m", lo=0.0)
-    fate_margin: bool = option(True, doc="packetized protocol on a lossy network: radii enlarged by the spread of "
-                               "the inputs whose fate is not yet reported")
+    fate_margin: bool = option(False, doc="packetized protocol on a lossy network: radii enlarged by the spread of "
+                               "the inputs whose fate is not yet reported (measured: paper_notes D9)")
     fallback: str = option("shifted", doc="answer when nothing feasible is found: K = 0 or the shifted plan",
                            choices=("zero", "shifted"))
     maxiter: int = option(15, doc="SLSQP iterations per solve", lo=1)
@@ -176,7 +176,6 @@ PAPER = replace(
     gain_penalty=0.0,
     gain_bound=1e3,  # [1/s] the paper bounds no gain; large enough never to bind
     margin=0.0,
-    fate_margin=False,
     fallback="zero",
     maxiter=40,
     max_evals=100,
