@@ -174,12 +174,15 @@ def test_quick_form_takes_the_first_and_last_axis_values_two_seeds_and_five_seco
     full = load_spec(CAMPAIGNS / "network.toml")
     assert len(full.runs()) == 5 * 2 * 3 * 20
     assert len(quick_form(load_spec(CAMPAIGNS / "jitter.toml")).runs()) == 12
-    # the packetized follow-up: network.toml's corrected-MPC packetized cells, the same seeds and scenarios
+    # the packetized follow-up: network.toml's corrected-MPC packetized cells, the same seeds and scenarios but for
+    # the fate margin it turns on
     pk = load_spec(CAMPAIGNS / "packetized.toml")
     assert len(pk.runs()) == 5 * 20 and len(quick_form(pk).runs()) == 2
     same = {(r.seed_index, canonical_json(r.scenario)) for r in full.runs()
             if r.values[1] == "packetized" and r.controller.setting == "corrected"}
-    assert {(r.seed_index, canonical_json(r.scenario)) for r in pk.runs()} == same
+    runs = pk.runs()
+    assert all(r.scenario["mpc"] == {"fate_margin": True} for r in runs)
+    assert {(r.seed_index, canonical_json({k: v for k, v in r.scenario.items() if k != "mpc"})) for r in runs} == same
 
 
 # ----------------------------------------------------------------------------- bad input
