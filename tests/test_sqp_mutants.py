@@ -754,3 +754,81 @@ def test_a_tick_whose_first_qp_fails_leaves_no_working_set_for_the_next():
     state.solve_qp = failing
     status, x, best, info = _run(prob, x0, st, state)
     assert status == "solver-error" and state.next_active == frozenset()
+
+
+def _penalty_only():
+    """Errors zero on both robots, far apart (tests above): no row selected, the cost the penalty alone."""
+    return _pair(errors=np.zeros((2, 2)), separation=1.5, penalty=1e-3)[1]
+
+
+def test_with_every_row_holding_a_feas_tol_of_zero_is_met_by_the_kkt_test_the_small_step_and_the_tick():
+    """``feas_tol = 0`` (exact feasibility): a point where no row is violated has violation exactly 0, which
+    counts as feasible (``<=``) in the KKT test (from K = 0, the optimum: one QP, no trial point), after a small
+    step as predicted (one QP, one trial) and after a solve that ended at ``sqp_maxiter`` (not solved again)."""
+    x0 = np.array([0.3, -0.2, 0.1, 0.05])
+    for over, start, evals in ((dict(), np.zeros(4), 1), (dict(sqp_radius=0.01, sqp_tol=0.02), x0, 2),
+                               (dict(sqp_maxiter=1), x0, 2)):
+        prob = _penalty_only()
+        status, x, best, info = _run(prob, start, _settings(prune=0.05, feas_tol=0.0, **over))
+        assert prob.n_selected == 0 and status is None and prob.violation(x) == 0.0
+        assert info["nit"] == 1 and info["n_eval_sqp"] == evals and "sqp_message" not in info
+
+
+def test_a_small_step_rated_more_than_half_off_its_prediction_does_not_end_the_solve(monkeypatch):
+    """The penalty-only cost ``sum x^2 / sum x0^2`` with the damping ``sqp_reg = 3`` (model curvature 4 times
+    the true one) and ``x0 = (0.3, -0.3, 0.3, 0.3)``: every gain's step stops at the radius r = 0.07, within
+    ``sqp_tol = 0.1`` (small), and is rated ``(2.4 - 4 r) / (2.4 - 16 r) = 1.656``, more than 0.5 above 1: the
+    solve goes on (a second QP) instead of ending after the first step."""
+    prob = _penalty_only()
+    st = _settings(prune=0.05, sqp_radius=0.07, sqp_tol=0.1, sqp_reg=3.0)
+    x0 = np.array([0.3, -0.3, 0.3, 0.3])
+    ratios = []
+    real_trial = sqp._trial
+
+    def trial(run, x, d, J, c, viol, predicted):
+        out = real_trial(run, x, d, J, c, viol, predicted)
+        ratios.append(out[0])
+        return out
+
+    monkeypatch.setattr(sqp, "_trial", trial)
+    status, x, best, info = _run(prob, x0, st)
+    assert ratios[0] == pytest.approx((2.4 - 0.28) / (2.4 - 1.12), rel=1e-9)
+    assert status is None and info["nit"] >= 2 and prob.violation(x) == 0.0
+
+
+def test_the_selection_is_extended_at_the_first_step_infeasible_beyond_the_selected_rows_violation(monkeypatch):
+    """Seed 2 from the hold start with ``prune = 0.03``: the first accepted point whose full-set violation exceeds
+    ``feas_tol`` and the largest violation of the selected rows gets its selection extended before the next QP,
+    although a selected row's value there is larger than that violation (the comparison is with violations, not
+    with row values)."""
+    prob, st = _problem(2), _settings(prune=0.03, sqp_tol=1e-6)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, _hold(prob))
+    iterations = _iterations(rec.events)
+    for k, it in enumerate(iterations[:-1]):
+        ratio, xt, corrected = _ratio_and_point(it)
+        ct = it["trials"][int(corrected)]["ct"]  # the selected rows at the point taken
+        if ratio >= 1e-4 and prob.violation(xt) > max(st.feas_tol, float((-ct).max(initial=0.0))):
+            break
+    else:
+        pytest.fail("no accepted point infeasible beyond its selected rows")
+    assert float(ct.max()) > prob.violation(xt)
+    assert iterations[k + 1]["qp"]["keys"] != it["qp"]["keys"] and info["extended"] >= 1
+
+
+def test_a_solve_ending_infeasible_on_left_out_rows_is_repeated_on_the_selection_extended_with_prune(monkeypatch):
+    """Seed 0 from K = 0, every second tick selected (``thin = 2``, ``prune = 0.03``), two QPs per solve: the first
+    solve ends infeasible on rows it left out, and the second solves on the selection ``extend_selection`` makes
+    at that answer with the settings' ``prune`` (the violated rows and every row within ``prune`` of activity)."""
+    st = _settings(prune=0.03, sqp_maxiter=2)
+    prob = _problem(0)
+    prob.thin = 2
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, np.zeros(prob.pred.P))
+    assert status is None and len(rec.solves) == 2
+    first, second = rec.solves
+    x1 = first["out"][0]
+    fresh = _problem(0)
+    fresh.thin = 2
+    fresh.select(np.zeros(fresh.pred.P), st.prune)
+    assert sqp._row_keys(fresh) == first["keys"]
+    assert fresh.violation(x1) > st.feas_tol and fresh.extend_selection(x1, st.prune)
+    assert second["keys"] == sqp._row_keys(fresh) and len(second["keys"]) > len(first["keys"])
