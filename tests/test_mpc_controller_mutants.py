@@ -30,6 +30,7 @@ from reference.exceptions import SolverError
 from reference.geometry import pair_distances
 from reference.interfaces import ControlContext
 from reference.mpc import MPCController, MPCProblem, Predictor, resolve_settings
+from reference.mpc.controller import DESIRED_AHEAD
 from reference.scenario import scenario_from_dict
 from reference.scenario_sections import ControllerParams
 
@@ -532,17 +533,22 @@ def test_eq29_is_strict_at_a_loop_delay_equal_to_its_bound():
 
 
 def test_desired_positions_cache_keeps_the_window_in_use_and_answers_the_planner():
-    """MPCController._desired caches the planner's desired positions per tick and drops the ticks before the window
-    in use once it holds many; what it returns is the planner's answer either way (Section 2)."""
+    """MPCController._desired caches the planner's desired positions over a window of ticks and refills it when a
+    tick falls outside; what it returns is the planner's answer either way (Section 2)."""
     sc = _scenario()
     ctrl = MPCController(resolve_settings(horizon=0.01), 1.0, 0.9, 0.75)
     ctrl.reset(_context(sc))
     planner = ctrl.ctx.planner
-    for lo in (0, 200, 400, 600, 601):
+    for lo in (0, 200, 400, 600, 601, 1200, 5):
         ticks = np.arange(lo, lo + 300)
         np.testing.assert_array_equal(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0])
-        assert min(ctrl._qd) <= lo  # the window in use is kept
-    assert len(ctrl._qd) < 1000  # the ticks before it were dropped
+        assert ctrl._qd_lo <= lo and ctrl._qd_lo + len(ctrl._qd) >= lo + 300  # the window in use is held
+        assert len(ctrl._qd) <= 300 + DESIRED_AHEAD  # and no more than it and the ticks ahead
+    calls = []
+    planner.desired_series = lambda t, f=planner.desired_series: calls.append(len(t)) or f(t)
+    for lo in range(2000, 2000 + DESIRED_AHEAD + 2):  # a horizon moving one tick at a time
+        ctrl._desired(np.arange(lo, lo + 300))
+    assert calls == [300 + DESIRED_AHEAD] * 2  # refilled at the first tick, and DESIRED_AHEAD + 1 ticks on
 
 
 def test_pairs_exactly_rc1_plus_couple_apart_get_no_coupling_gain():

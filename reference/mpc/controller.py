@@ -84,6 +84,9 @@ _SCALE = 10.0
 # Horizon-floor of the cost scaling: the cost of a 1-mm error on every robot over the horizon [m^2].
 _COST_FLOOR = 1e-6
 
+# Ticks of desired positions computed past a horizon's end when the cache is refilled (one planner call per this
+# many ticks on a path, instead of one per tick).
+DESIRED_AHEAD = 256
 
 
 class _Budget(Exception):
@@ -190,8 +193,9 @@ class MPCController:
         self.block_ticks = max(1, int(round(min(st.block, 1e6) / self.delta))) if st.block < 1e8 else None
         self.estimator = DelayedErrors(self.model, protocol=context.protocol)  # samples and inputs sent (Fig. 2)
         self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
-        self._qd = {}  # tick -> desired positions (N, 2), valid while the planner's detections are unchanged
-        self._qd_version = None
+        # desired positions (T, N, 2) of the ticks _qd_lo, _qd_lo + 1, ..., valid while the planner's detections
+        # are unchanged (_qd_version)
+        self._qd, self._qd_lo, self._qd_version = np.empty((0, self.n, 2)), 0, None
         self._predictors = {}  # (m_meas, block pattern, parameters) -> Predictor (its band structure is reused)
         # the SQP's warm start across ticks (its QP solver is imported here: a missing package fails before a tick)
         self._sqp_state = SQPState(st.sqp_qp, st.sqp_warm) if st.solver == "sqp" else None
@@ -373,21 +377,20 @@ class MPCController:
         return shifted, x0
 
     def _desired(self, ticks):
-        """Desired positions (T, N, 2) at ``ticks`` [m], cached per tick until a detection bends a path (Section 2)."""
+        """Desired positions (T, N, 2) at ``ticks`` [m], cached until a detection bends a path (Section 2).
+
+        The cache is one window of consecutive ticks; a tick outside it recomputes the window from the smallest
+        tick asked for to ``DESIRED_AHEAD`` ticks past the largest, in one vectorized planner call.
+        """
         planner = self.ctx.planner
+        ticks = np.asarray(ticks, dtype=int)
         version = planner.detected.tobytes()
-        if version != self._qd_version:
-            self._qd, self._qd_version = {}, version
-        cache = self._qd
-        missing = [int(t) for t in ticks if int(t) not in cache]
-        if missing:
-            qd, _ = planner.desired_series(np.asarray(missing, float) * self.delta)
-            cache.update(zip(missing, qd))
-            if len(cache) > 4 * (self.H + 64):  # keep the window in use
-                lo = int(min(ticks))
-                for t in [t for t in cache if t < lo]:
-                    del cache[t]
-        return np.stack([cache[int(t)] for t in ticks])
+        lo, hi = int(ticks.min()), int(ticks.max())
+        if version != self._qd_version or lo < self._qd_lo or hi >= self._qd_lo + len(self._qd):
+            window = np.arange(lo, hi + 1 + DESIRED_AHEAD)
+            self._qd, _ = planner.desired_series(window * self.delta)
+            self._qd_lo, self._qd_version = lo, version
+        return self._qd[ticks - self._qd_lo]
 
     def _predictor(self, mm, bt, params):
         """The :class:`Predictor` of this structure, built once (Remark 1)."""

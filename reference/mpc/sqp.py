@@ -324,6 +324,7 @@ class _Run:
         self.radius = settings.sqp_radius
         self.blocks = state.blocks(prob.pred)
         self.active = self.keys = self.x = None
+        self.elastic_active = self.elastic_keys = None  # the last elastic QP's working set, and its rows
 
     def value(self, x):
         """Scaled cost and the selected rows at ``x`` (one prediction without sensitivities), counted."""
@@ -365,10 +366,14 @@ class _Run:
         Be[:P, :P] = B
         Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
         ge = np.r_[g, np.full(m, max(self.nu, self.st.sqp_elastic))]
+        # warm start: the working set of the last elastic QP of this tick on the same rows (the trust-region
+        # iterations and their corrections pose nearly the same one again)
+        warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
         res = self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, np.r_[lo, np.zeros(m)],
-                                  np.r_[hi, np.full(m, _INF)], None)
+                                  np.r_[hi, np.full(m, _INF)], warm)
         if res is None:
             raise SolverError("QP: the l1-elastic subproblem was reported infeasible (it has a feasible point)")
+        self.elastic_active, self.elastic_keys = res[2], self.keys
         return res
 
 
