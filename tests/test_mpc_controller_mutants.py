@@ -30,6 +30,7 @@ from reference.exceptions import SolverError
 from reference.geometry import pair_distances
 from reference.interfaces import ControlContext
 from reference.mpc import MPCController, MPCProblem, Predictor, resolve_settings
+from reference.mpc.checks import fates_uncertain
 from reference.mpc.controller import DESIRED_AHEAD
 from reference.scenario import scenario_from_dict
 from reference.scenario_sections import ControllerParams
@@ -562,3 +563,80 @@ def test_pairs_exactly_rc1_plus_couple_apart_get_no_coupling_gain():
     assert ctrl._pairs_to_couple(qd) == []
     qd[1, 1, 0] = math.nextafter(lim, 0.0)
     assert ctrl._pairs_to_couple(qd) == [(0, 1)]
+
+
+def _network_scenario(**network):
+    d = {"duration": 0.05, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.02, **network},
+         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
+                    for i in range(2)]}
+    outages = d["network"].pop("outages", None)
+    if outages is not None:
+        d["outages"] = outages
+    return scenario_from_dict(d)
+
+
+@pytest.mark.parametrize("network, uncertain", [
+    (dict(), False),  # no loss, the default downlink uniform on [0, tau_ca_bar]: every plan is applied
+    (dict(loss=0.02), True),
+    (dict(loss=1e-9), True),  # any positive mean loss
+    (dict(loss={"kind": "gilbert-elliott", "p": 0.1, "r": 0.5, "loss_bad": 0.0, "loss_good": 0.0}), False),
+    (dict(loss={"kind": "gilbert-elliott", "p": 0.1, "r": 0.5, "loss_bad": 0.3, "loss_good": 0.0}), True),
+    (dict(delay_ca={"kind": "constant", "value": 0.02}), False),  # arrives exactly at tau_ca_bar: applied
+    (dict(delay_ca={"kind": "uniform", "low": 0.0, "high": 0.0201}), True),  # can arrive after tau_ca_bar
+    (dict(outages=[{"robot": 1, "start": 0.01, "end": 0.02}]), True),
+])
+def test_fates_uncertain_exactly_when_a_plan_can_be_lost_late_or_cleared(network, uncertain):
+    """The fate margin applies where a plan sent can fail to be applied (Section 2, paper_notes section 10): a
+    positive mean loss, a downlink delay that can exceed ``tau_ca_bar`` (strictly), or an outage."""
+    assert fates_uncertain(_network_scenario(**network)) is uncertain
+
+
+def _fate_run(monkeypatch, spread, fate_margin=True, n=3, duration=0.06):
+    """A short packetized loop of ``n`` robots 3 m apart with 2 % loss, each robot's fate spread stubbed to
+    ``spread`` (N,); returns the problems' radii and the ticks' info, and the ticks ``fate_spread`` was asked."""
+    from reference.assemble import build_world, make_controller
+    from reference.estimation import DelayedErrors
+    from reference.simulation import simulate
+
+    asked = []
+    monkeypatch.setattr(DelayedErrors, "fate_spread", lambda self, k: asked.append(k) or np.asarray(spread, float))
+    d = {"duration": duration, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.0,
+                                           "protocol": "packetized", "loss": 0.02},
+         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
+                    for i in range(n)]}
+    sc = scenario_from_dict(d)
+    ctrl = make_controller("mpc", sc, setting="corrected", fate_margin=fate_margin, time_budget=_TIME_BUDGET)
+    radii = []
+    ctrl.observer = lambda k, prob, shifted, x, status: radii.append((k, prob.rc1, prob.rc2, status))
+    res = simulate(sc, ctrl, build_world(sc, seed=1), duration=duration)
+    infos = [i for i in res.info if "fate_margin" in i]
+    return ctrl, radii, infos, asked
+
+
+def test_fate_margin_takes_the_two_largest_spreads_for_rc1_and_the_largest_for_rc2(monkeypatch):
+    """``MPCController._plan``: the fate spreads sorted largest first; ``Rc1`` grows by the two largest (the pair
+    that can be worst), ``Rc2`` by the largest, on the problem of every tick, asked for that tick; a tick solved
+    with the margin records it and gives nothing up (paper_notes section 10)."""
+    ctrl, radii, infos, asked = _fate_run(monkeypatch, [0.01, 0.05, 0.02])
+    rc1, rc2, margin = ctrl.rc1, ctrl.rc2, ctrl.settings.margin
+    assert len(radii) >= 4 and asked == [k for k, *_ in radii]
+    for (k, p1, p2, status), info in zip(radii, infos):
+        assert p1 == pytest.approx(rc1 + margin + 0.07, abs=1e-15) and p2 == pytest.approx(rc2 + margin + 0.05, abs=1e-15)
+        assert info["fate_margin"] == pytest.approx(0.07, abs=1e-15) and "fate_margin_dropped" not in info
+        assert status.startswith("solved")
+
+
+def test_fate_margin_is_given_up_on_a_tick_with_nothing_feasible_and_never_asked_when_off(monkeypatch):
+    """Spreads of 1 m and 2 m make ``Rc1`` 3.9 m + margin for robots 3 m apart: nothing is feasible, and each tick is
+    solved again on the radii alone, recording the 3 m given up.  With the margin off the spreads are not asked
+    for and the radii are the plain ones."""
+    ctrl, radii, infos, _ = _fate_run(monkeypatch, [1.0, 2.0, 0.5])
+    rc1, rc2, margin = ctrl.rc1, ctrl.rc2, ctrl.settings.margin
+    plain = [(p1, p2) for _, p1, p2, _ in radii if p1 == rc1 + margin]
+    assert len(plain) == len(infos) >= 4  # the observer sees the answered (second) problem of every tick
+    for info in infos:
+        assert info["fate_margin_dropped"] == pytest.approx(3.0, abs=1e-15) and info["fate_margin"] == 0.0
+    assert all(p2 == rc2 + margin for _, p2 in plain)
+    ctrl, radii, infos, asked = _fate_run(monkeypatch, [1.0, 2.0, 0.5], fate_margin=False)
+    assert asked == [] and all((p1, p2) == (ctrl.rc1 + margin, ctrl.rc2 + margin) for _, p1, p2, _ in radii)
+    assert all(i["fate_margin"] == 0.0 and "fate_margin_dropped" not in i for i in infos)
