@@ -254,3 +254,18 @@ def test_benchmark_quick_mode_runs_and_counts():
     assert row["disagree"] == len(row["disagree_ticks"])
     assert out["qp"]["daqp"]["failures"] == 0 and out["qp"]["daqp"]["max_step_diff"] == 0.0
     assert set(out["qp"]) >= {"daqp", "piqp", "daqp warm"}
+
+
+def test_formation_loops_quick_mode_keeps_the_radii_and_parses_its_cases(capsys):
+    """``python -m benchmarks.formation_loops --quick``: one line per (case, solver), the radii kept on a 1-s loop of
+    6 robots over a range graph with both solvers; a malformed case is one line naming ``--cases``."""
+    from benchmarks import formation_loops
+
+    rows = formation_loops.main(cases=("6:range:3",), solvers=("slsqp", "sqp"), quick=True)
+    assert [(r["N"], r["solver"]) for r in rows] == [(6, "slsqp"), (6, "sqp")]
+    assert all(r["graph"] == {"kind": "range", "radius": 3.0} and r["ticks"] == 100 for r in rows)
+    assert all(r["time_below_rc1"] == 0.0 and r["time_below_rc2"] == 0.0 for r in rows)
+    assert len(capsys.readouterr().out.splitlines()) == 2
+    assert formation_loops.parse_case("4:knn:2") == (4, {"kind": "knn", "k": 2})
+    with pytest.raises(SystemExit, match=r"^--cases: expected N, N:range:R or N:knn:K, got '4:ring'$"):
+        formation_loops.parse_case("4:ring")
