@@ -11,36 +11,29 @@ Hessian without second derivatives,
 
 .. math::  B = 2 s^2 \\Big(\\sum_n w_n S_n^T S_n + \\operatorname{diag}(w_K)\\Big),
 
-the exact Hessian less ``sum_n 2 w_n E[n]^T d^2 E[n]`` (small where the errors
-are), block diagonal in the groups of robots the gains couple (Eq. (14),
-:func:`coupling_blocks`).  Each iteration solves, with ``B`` (of the cost scaled
-to one at the warm start) damped by ``sqp_reg`` times its largest diagonal
-entry, or times 1 where that entry is smaller (Levenberg-Marquardt), the QP
+the exact Hessian less ``sum_n 2 w_n E[n]^T d^2 E[n]`` (small where the errors are), block diagonal in the
+groups of robots the gains couple (Eq. (14), :func:`coupling_blocks`). Each iteration solves, with ``B`` (of the
+cost scaled to one at the warm start) damped by ``sqp_reg`` times its largest diagonal entry, or times 1 where
+that entry is smaller (Levenberg-Marquardt), the QP
 
 .. math::
     \\min_d \\; \\tfrac12 d^T B d + \\nabla J^T d
     \\quad \\text{s.t.} \\quad c(x) + \\nabla c(x) d \\ge 0, \\quad
     -\\bar x \\le x + d \\le \\bar x, \\quad |d|_\\infty \\le \\Delta
 
-in the selected rows ``c`` of Eqs. (23)-(25) (:meth:`MPCProblem.constraints`),
-the gain bounds ``|theta| <= gain_bound`` and a box trust region, with a
-maintained QP solver (:data:`QP_SOLVERS`), warm-started with the working set
-of the previous QP or, on a tick's first QP, with the rows active at the
-previous tick's answer one tick later (:class:`SQPState`).  An inconsistent
-linearization is replaced by its l1-elastic form (Fletcher's Sl1QP).  A step
-is taken when the l1 merit ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a
-fraction of the model's prediction (after one second-order correction of the
-rows when they came out worse than linearized); the radius follows the ratio
-of the two.  The iteration stops at a KKT point of the selected problem (the
-QP's step or its predicted decrease below ``sqp_tol``, the rows holding), also
-right after a step the model predicted well, or after ``sqp_maxiter`` QPs.
-Every accepted iterate is re-checked on the full constraint set (the
-selection is valid near the warm start only) and the selection extended where
-a left-out row is the most violated one; the best feasible point is kept, and
-an answer infeasible on the full set is solved again on the extended
-selection, exactly as the SLSQP path of
-:class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has
-its ``_minimize`` contract).
+in the selected rows ``c`` of Eqs. (23)-(25) (:meth:`MPCProblem.constraints`), the gain bounds
+``|theta| <= gain_bound`` and a box trust region, with a maintained QP solver (:data:`QP_SOLVERS`), warm-started
+with the working set of the previous QP or, on a tick's first QP, with the rows active at the previous tick's answer one
+tick later (:class:`SQPState`). An inconsistent linearization is replaced by its l1-elastic form (Fletcher's
+Sl1QP). A step is taken when the l1 merit ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's
+prediction (after one second-order correction of the rows when they came out worse than linearized); the radius
+follows the ratio of the two. The iteration stops at a KKT point of the selected problem (the QP's step or its
+predicted decrease below ``sqp_tol``, the rows holding), also right after a step the model predicted well, or
+after ``sqp_maxiter`` QPs. Every accepted iterate is re-checked on the full constraint set (the selection is
+valid near the warm start only) and the selection extended where a left-out row is the most violated one; the
+best feasible point is kept, and an answer infeasible on the full set is solved again on the extended selection,
+exactly as the SLSQP path of :class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its
+``_minimize`` contract).
 
 References: Nocedal & Wright, *Numerical Optimization* (2006), Secs. 10.3,
 18.3, 18.5; Arnstrom, Bemporad & Axehill, IEEE TAC 67(8), 2022 (DAQP).
@@ -323,8 +316,7 @@ class _Run:
         self.ub = settings.gain_bound / prob.scale
         self.radius = settings.sqp_radius
         self.blocks = state.blocks(prob.pred)
-        self.active = self.keys = self.x = None
-        self.elastic_active = self.elastic_keys = None  # the last elastic QP's working set, and its rows
+        self.active = self.keys = self.x = self.elastic_active = self.elastic_keys = None
 
     def value(self, x):
         """Scaled cost and the selected rows at ``x`` (one prediction without sensitivities), counted."""
@@ -366,8 +358,7 @@ class _Run:
         Be[:P, :P] = B
         Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
         ge = np.r_[g, np.full(m, max(self.nu, self.st.sqp_elastic))]
-        # warm start: the working set of the last elastic QP of this tick on the same rows (the trust-region
-        # iterations and their corrections pose nearly the same one again)
+        # warm start: the working set of the tick's last elastic QP on the same rows (nearly the same QP again)
         warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
         res = self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, np.r_[lo, np.zeros(m)],
                                   np.r_[hi, np.full(m, _INF)], warm)
