@@ -14,6 +14,7 @@ no delay in the loop, so that every number has a closed form or a reference solv
 tests/MUTATION.md lists the mutants of ``reference/mpc/controller.py`` these tests kill.
 """
 
+import dataclasses
 import math
 import time
 from types import SimpleNamespace
@@ -24,7 +25,7 @@ from scipy.optimize import minimize as scipy_minimize
 
 import reference.mpc.controller as controller_mod
 from reference import ConditionError, ParameterError
-from reference.assemble import build_planner
+from reference.assemble import build_planner, run_scenario
 from reference.conditions import max_delay, max_sampling_interval
 from reference.exceptions import SolverError
 from reference.geometry import pair_distances
@@ -640,3 +641,154 @@ def test_fate_margin_is_given_up_on_a_tick_with_nothing_feasible_and_never_asked
     ctrl, radii, infos, asked = _fate_run(monkeypatch, [1.0, 2.0, 0.5], fate_margin=False)
     assert asked == [] and all((p1, p2) == (ctrl.rc1 + margin, ctrl.rc2 + margin) for _, p1, p2, _ in radii)
     assert all(i["fate_margin"] == 0.0 and "fate_margin_dropped" not in i for i in infos)
+
+
+def test_an_equally_cheap_feasible_point_does_not_replace_the_one_kept():
+    """``_BestFeasible.note``: of two feasible points of the same cost the first is kept (the warm start, noted first,
+    wins ties), so a solver that comes back to its cost does not change the answer (Eqs. (23)-(25))."""
+    prob = SimpleNamespace(objective_value=lambda x: float(np.sum(x ** 2)), violation=lambda x: 0.0,
+                           constraints=lambda x: np.zeros(0))
+    best = controller_mod._BestFeasible(prob, 1e-4)
+    best.note(np.array([1.0, 0.0]), always=True)
+    best.note(np.array([0.0, 1.0]), always=True)
+    np.testing.assert_array_equal(best.x, [1.0, 0.0])
+    best.note(np.array([0.0, 0.5]), always=True)
+    np.testing.assert_array_equal(best.x, [0.0, 0.5])
+
+
+def test_desired_positions_are_not_recomputed_for_the_window_already_held():
+    """``_desired`` asked again for the ticks it holds, from the first of them on, calls no planner (Section 2)."""
+    sc = _scenario()
+    ctrl = MPCController(resolve_settings(horizon=0.01), 1.0, 0.9, 0.75)
+    ctrl.reset(_context(sc))
+    planner, calls = ctrl.ctx.planner, []
+    planner.desired_series = lambda t, f=planner.desired_series: calls.append(len(t)) or f(t)
+    ctrl._desired(np.arange(40, 90))
+    ctrl._desired(np.arange(40, 90))
+    ctrl._desired(np.arange(40, 41))
+    assert calls == [50 + DESIRED_AHEAD]
+
+
+@pytest.mark.parametrize("warm", [True, False])
+def test_the_sqp_state_is_made_at_reset_and_carried_to_every_tick(monkeypatch, warm):
+    """``solver = "sqp"``: ``reset`` makes one :class:`SQPState` with the settings' QP solver and warm start (a
+    missing package fails there, before a tick), and ``_minimize`` hands that same state to ``minimize_sqp`` on every
+    tick (Remark 1's warm start across ticks), answering its status and its last iterate; ``"slsqp"`` makes none."""
+    from reference.mpc.sqp import SQPState
+
+    seen, real = [], controller_mod.minimize_sqp
+
+    def spy(prob, x0, best, st, budget_end, info, state):
+        status, x = real(prob, x0, best, st, budget_end, info, state)
+        seen.append((state, x.copy()))
+        return status, x
+
+    monkeypatch.setattr(controller_mod, "minimize_sqp", spy)
+    sc = _scenario(n=2, tau_ac=0.02, tau_ca_bar=0.02)
+    for qp in ("daqp", "piqp"):
+        ctrl = MPCController(resolve_settings(solver="sqp", sqp_qp=qp, sqp_warm=warm, time_budget=_TIME_BUDGET),
+                             1.0, 0.9, 0.75)
+        ctrl.reset(_context(sc))
+        assert isinstance(ctrl._sqp_state, SQPState)
+        seen.clear()
+        run_scenario(sc, ctrl, seed=1, duration=0.05)  # resets the controller: a new state for the run
+        state = ctrl._sqp_state
+        assert isinstance(state, SQPState) and state.qp == qp and state.warm is warm
+        assert len(seen) >= 2 and all(s is state for s, _ in seen)
+        status, res = ctrl._minimize(*_one_problem(ctrl), {"nit": 0}, time.perf_counter() + 60.0)
+        np.testing.assert_array_equal(res.x, seen[-1][1])
+    ctrl = MPCController(resolve_settings(solver="slsqp"), 1.0, 0.9, 0.75)
+    ctrl.reset(_context(sc))
+    seen.clear()
+    run_scenario(sc, ctrl, seed=1, duration=0.05)
+    assert ctrl._sqp_state is None and seen == []
+    monkeypatch.setattr(controller_mod, "SQPState", lambda qp, warm: (_ for _ in ()).throw(ImportError("no " + qp)))
+    with pytest.raises(ImportError, match="no daqp"):
+        MPCController(resolve_settings(solver="sqp"), 1.0, 0.9, 0.75).reset(_context(sc))
+
+
+def _one_problem(ctrl):
+    """The problem of a tick of a fresh run of ``ctrl``'s scenario, its warm start and a best-feasible tracker."""
+    prob, keys, _ = ctrl._problem(5, 0, np.full((1, ctrl.n, 2), 0.05))
+    _, x0 = ctrl._warm_start(prob, keys)
+    prob.select(x0, ctrl.settings.prune)
+    best = controller_mod._BestFeasible(prob, ctrl.settings.feas_tol)
+    best.note(x0, always=True)
+    return prob, x0, best
+
+
+def test_summary_records_the_communication_graph_and_from_scenario_uses_the_scenarios():
+    """``metrics.json`` names the graph the MPC ran on (``[network] graph``, as TOML); ``from_scenario`` takes the
+    scenario's, and ``reset`` checks it against the robots, naming ``network.graph``."""
+    from reference.exceptions import ScenarioError
+    from reference.graph import CommunicationGraph, graph_from_value
+
+    d = {"duration": 0.05, "network": {"graph": {"kind": "edges", "edges": [[0, 1]]}},
+         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
+                    for i in range(3)]}
+    sc = scenario_from_dict(d)
+    ctrl = MPCController.from_scenario(sc)
+    assert ctrl.graph is sc.network.graph
+    assert ctrl.summary()["graph"] == str(sc.network.graph) == '{ kind = "edges", edges = [[0, 1]] }'
+    assert MPCController(resolve_settings(), 1.0, 0.9, 0.75).summary()["graph"] == str(CommunicationGraph())
+    bad = MPCController(resolve_settings(), 1.0, 0.9, 0.75, graph=graph_from_value({"kind": "edges",
+                                                                                   "edges": [[0, 5]]}, "g"))
+    with pytest.raises(ScenarioError, match=r"^network\.graph"):
+        bad.reset(_context(sc))
+
+
+def test_fate_margin_only_on_the_packetized_protocol_where_fates_are_uncertain():
+    """``reset``: the fate margin is in force when asked for, on the packetized protocol, and where a plan can fail
+    to be applied (:func:`fates_uncertain`); the estimator keeps the scenario's protocol."""
+    def ctrl_for(protocol, loss, fate_margin=True):
+        d = {"duration": 0.05, "network": {"protocol": protocol, "loss": loss},
+             "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i],
+                                  "duration": 10.0}} for i in range(2)]}
+        sc = scenario_from_dict(d)
+        ctrl = MPCController.from_scenario(sc, fate_margin=fate_margin)
+        ctrl.reset(dataclasses.replace(_context(sc), protocol=protocol))
+        return ctrl
+
+    assert ctrl_for("packetized", 0.02)._fate_margin is True
+    assert ctrl_for("packetized", 0.02).estimator.protocol == "packetized"
+    assert ctrl_for("packetized", 0.02, fate_margin=False)._fate_margin is False
+    assert ctrl_for("paper", 0.02)._fate_margin is False
+    assert ctrl_for("packetized", 0.0)._fate_margin is False
+
+
+@pytest.mark.parametrize("status, solves_with_margin", [
+    ("solved", 1), ("solved:gamma<=0", 1), ("cap:best-feasible", 1),  # an answer with the margin is kept
+    ("infeasible:fallback=shifted", 2), ("solver-error:fallback", 2),  # nothing feasible: again on the radii
+])
+def test_a_tick_is_solved_again_without_the_margin_only_when_nothing_was_feasible_with_it(monkeypatch, status,
+                                                                                         solves_with_margin):
+    """``MPCController._plan`` solves once per tick without a margin whatever the answer, and with a margin solves
+    again on the radii alone exactly when the first answer is neither solved nor capped with a feasible point."""
+    real = MPCController._solve
+    calls = []
+
+    def solve(self, prob, x0, zero, t0, gamma):
+        calls.append(prob.rc1)
+        if len(calls) > 2:
+            raise AssertionError("more than two solves in one tick")
+        x, _, info = real(self, prob, x0, zero, t0, gamma)
+        return x, status, info
+
+    monkeypatch.setattr(MPCController, "_solve", solve)
+    from reference.assemble import build_world
+    from reference.simulation import simulate
+
+    for spread, expected in ((np.zeros(3), 1), (np.array([0.01, 0.03, 0.02]), solves_with_margin)):
+        monkeypatch.setattr("reference.estimation.DelayedErrors.fate_spread", lambda self, k, s=spread: s)
+        d = {"duration": 0.05, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.0,
+                                           "protocol": "packetized", "loss": 0.02},
+             "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i],
+                                  "duration": 10.0}} for i in range(3)]}
+        sc = scenario_from_dict(d)
+        ctrl = MPCController.from_scenario(sc, fate_margin=True, time_budget=_TIME_BUDGET)
+        per_tick = []
+        ctrl.observer = lambda k, prob, shifted, x, st: (per_tick.append(list(calls)), calls.clear())
+        simulate(sc, ctrl, build_world(sc, seed=1), duration=0.05)
+        assert len(per_tick) >= 4 and all(len(c) == expected for c in per_tick), (status, spread, per_tick)
+        if expected == 2:
+            assert all(c[0] == pytest.approx(c[1] + 0.05, abs=1e-15) for c in per_tick)
