@@ -792,3 +792,49 @@ def test_a_tick_is_solved_again_without_the_margin_only_when_nothing_was_feasibl
         assert len(per_tick) >= 4 and all(len(c) == expected for c in per_tick), (status, spread, per_tick)
         if expected == 2:
             assert all(c[0] == pytest.approx(c[1] + 0.05, abs=1e-15) for c in per_tick)
+
+
+def test_pairs_coupled_over_a_range_graph_are_the_near_pairs_within_its_radius_at_some_tick():
+    """``_pairs_to_couple``: of the pairs whose desired distance comes below ``Rc1 + couple`` in the horizon, a range
+    graph keeps those within its radius at some tick of the desired positions (Eq. (14), ``reference.graph``)."""
+    from reference.graph import graph_from_value
+
+    graph = graph_from_value({"kind": "range", "radius": 1.0}, "g")
+    ctrl = MPCController(resolve_settings(couple=0.5), 1.0, 0.9, 0.75, graph=graph)
+    ctrl.n = 3
+    qd = np.zeros((3, 3, 2))
+    qd[:, 1, 0] = [2.0, 1.2, 0.95]  # robot 1 comes within 1 m of robot 0 at the last tick only
+    qd[:, 2, 0] = qd[:, 1, 0] + 1.3  # robot 2 stays 1.3 m from robot 1: near (< 1.4 m), never within 1 m
+    assert ctrl._pairs_to_couple(qd) == [(0, 1)]
+    complete = MPCController(resolve_settings(couple=0.5), 1.0, 0.9, 0.75)
+    complete.n = 3
+    assert complete._pairs_to_couple(qd) == [(0, 1), (1, 2)]
+
+
+def test_the_estimator_keeps_the_plan_each_tick_sends_on_the_packetized_protocol():
+    """What the account of applied inputs reads (``DelayedErrors.plans``): each tick's plan as sent, entry 0 the
+    input of Eq. (8), the whole horizon (paper_notes section 10)."""
+    from reference.assemble import build_world
+    from reference.simulation import simulate
+
+    d = {"duration": 0.06, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.0,
+                                       "protocol": "packetized"},
+         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0},
+                     "start": [-0.05 * (i + 1), 3.0 * i + 0.03, 5.0]} for i in range(2)]}  # off the path: errors
+    sc = scenario_from_dict(d)
+    ctrl = MPCController.from_scenario(sc, time_budget=_TIME_BUDGET)
+    sent = {}
+    real = ctrl.step
+
+    def step(obs):
+        out = real(obs)
+        sent[obs.tick] = out
+        return out
+
+    ctrl.step = step
+    simulate(sc, ctrl, build_world(sc, seed=1), duration=0.06)
+    solved = [k for k, out in sent.items() if out.plan is not None]
+    assert len(solved) >= 4
+    for k in solved:
+        np.testing.assert_array_equal(ctrl.estimator.plans[k], sent[k].plan)
+        assert len(sent[k].plan) == ctrl.H
