@@ -293,9 +293,9 @@ class _Recorder:
             self.events.append(dict(kind="model", g=out[0].copy(), B=out[1].copy()))
             return out
 
-        def qp(run, x, g, B, c, A, active):
+        def qp(run, x, g, B, c, A, active, **kw):
             radius, soc, self.keys = run.radius, run.soc, list(run.keys)
-            out = real_qp(run, x, g, B, c, A, active)
+            out = real_qp(run, x, g, B, c, A, active, **kw)
             self.events.append(dict(kind="qp", x=x.copy(), c=c.copy(), A=A.copy(), d=out[0].copy(),
                                     y=out[1].copy(), lin_viol=out[3], radius=radius, soc=soc, keys=self.keys,
                                     active=None if active is None else active.copy(), act=out[2].copy()))
@@ -370,8 +370,10 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     assert status is None
     run = rec.solves[0]["run"]
     inconsistent = sum(call[1] is None for call in rec.solver_calls)
-    assert info["elastic"] == inconsistent == run.elastic
-    assert len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] == run.iters + run.soc + run.elastic
+    assert info["elastic"] == inconsistent + info["elastic_known"] == run.elastic
+    assert info["elastic_known"] == run.known
+    assert (len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] - info["elastic_known"]
+            == run.iters + run.soc + run.elastic - run.known)
     assert len(rec.of("qp")) == run.iters + run.soc
     assert info["qp_iter"] == sum(call[1][3] for call in rec.solver_calls if call[1] is not None)
     assert info["models"] == rec.models == run.models
@@ -832,3 +834,34 @@ def test_a_solve_ending_infeasible_on_left_out_rows_is_repeated_on_the_selection
     assert sqp._row_keys(fresh) == first["keys"]
     assert fresh.violation(x1) > st.feas_tol and fresh.extend_selection(x1, st.prune)
     assert second["keys"] == sqp._row_keys(fresh) and len(second["keys"]) > len(first["keys"])
+
+
+@pytest.mark.parametrize("seed, over, start, known", [
+    (6, dict(gain_bound=2.0), "zero", True),  # 45 elastic QPs, 15 corrections
+    (5, dict(gain_bound=1.0), "hold", True),  # a hold start far past the bound
+    (0, dict(sqp_radius=0.05, sqp_maxiter=3), "zero", False),  # inconsistent only after accepted steps
+])
+def test_an_inconsistent_qp_is_not_posed_again_about_the_same_linearization_in_a_smaller_region(
+        monkeypatch, seed, over, start, known):
+    """After a rejected step the model is kept and the trust region shrinks: a QP found inconsistent there stays
+    inconsistent, so its elastic form is solved directly.  The answer, the radius and every count but the solver
+    calls are those of a run that poses each QP again (whose extra calls all come back inconsistent); a
+    second-order correction is always posed."""
+    prob, st = _problem(seed), _settings(**over)
+    x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
+    real_qp = sqp._Run.qp
+
+    def forgetful(run, *args, **kw):
+        run.inconsistent = None
+        return real_qp(run, *args, **kw)
+
+    monkeypatch.setattr(sqp._Run, "qp", forgetful)
+    status2, x2, info2, rec2, _ = _recorded_tick(monkeypatch, _problem(seed), st, x0)
+    assert status2 == status and np.array_equal(x2, x) and info2["radius"] == info["radius"]
+    assert {k: info2[k] for k in ("nit", "soc", "elastic", "models", "n_eval_sqp")} == \
+        {k: info[k] for k in ("nit", "soc", "elastic", "models", "n_eval_sqp")}
+    assert info2["elastic_known"] == 0 and (info["elastic_known"] > 0) == known and info["elastic"] > 0
+    extra = len(rec2.solver_calls) - len(rec.solver_calls)
+    assert extra == info["elastic_known"]
+    assert sum(c[1] is None for c in rec2.solver_calls) - sum(c[1] is None for c in rec.solver_calls) == extra

@@ -1,13 +1,12 @@
 """A Gauss-Newton SQP for one instance of Eqs. (21)-(25) (Section 3, Remark 1), beside SLSQP.
 
-The discretized cost of Eq. (21) is a weighted sum of squares of the
-predicted errors (:class:`reference.mpc.problem.MPCProblem`),
+The discretized cost of Eq. (21) is a weighted sum of squares of the predicted errors
+(:class:`reference.mpc.problem.MPCProblem`),
 
 .. math::  J(x) = \\sum_n w_n \\|E[n](x)\\|^2 + \\sum_p w_{K,p} (s x_p)^2, \\qquad \\theta = s x,
 
-so the forward sensitivities ``S_n = dE[n] / d theta`` of the predictor
-(Eq. (22), :class:`reference.mpc.predictor.Predictor`) give a Gauss-Newton
-Hessian without second derivatives,
+so the forward sensitivities ``S_n = dE[n] / d theta`` of the predictor (Eq. (22),
+:class:`reference.mpc.predictor.Predictor`) give a Gauss-Newton Hessian without second derivatives,
 
 .. math::  B = 2 s^2 \\Big(\\sum_n w_n S_n^T S_n + \\operatorname{diag}(w_K)\\Big),
 
@@ -35,8 +34,8 @@ best feasible point is kept, and an answer infeasible on the full set is solved 
 exactly as the SLSQP path of :class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its
 ``_minimize`` contract).
 
-References: Nocedal & Wright, *Numerical Optimization* (2006), Secs. 10.3,
-18.3, 18.5; Arnstrom, Bemporad & Axehill, IEEE TAC 67(8), 2022 (DAQP).
+References: Nocedal & Wright, *Numerical Optimization* (2006), Secs. 10.3, 18.3, 18.5; Arnstrom, Bemporad &
+Axehill, IEEE TAC 67(8), 2022 (DAQP).
 """
 
 from __future__ import annotations
@@ -55,23 +54,18 @@ __all__ = ["QP_SOLVERS", "SQPState", "minimize_sqp", "gauss_newton", "coupling_b
 #: and Clarabel were measured too, ``benchmarks/sqp_compare.py``).
 QP_SOLVERS = {"daqp": "daqp", "piqp": "piqp"}
 
-# "No bound" for the QP solvers that take finite numbers only (DAQP's DAQP_INF).
-_INF = 1e30
+_INF = 1e30  # "no bound" for the QP solvers that take finite numbers only (DAQP's DAQP_INF)
+_NU_FACTOR = 2.0  # merit weight: at least this times the largest multiplier (exact l1 penalty: nu > ||y||_inf)
+_COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per robot over the horizon [m^2]
 
 # Trust region on the l1 merit (Fletcher's Sl1QP; Nocedal & Wright, Alg. 4.1 and Sec. 18.5): a step is taken when
 # the merit falls by at least _ACCEPT of the model's prediction; the radius shrinks to _SHRINK x the step below
 # _POOR of it and doubles above _GOOD when the step reached the radius.
 _ACCEPT, _POOR, _GOOD, _SHRINK = 1e-4, 0.25, 0.75, 0.25
 
-# Merit weight: at least this times the largest multiplier (an exact l1 penalty needs nu > ||y||_inf).
-_NU_FACTOR = 2.0
-
 # Curvature on the slacks of the elastic QP [J_0 per m^2]: makes its Hessian positive definite (DAQP needs it;
 # at 1e-8 DAQP cycled on captured problems, 1e-6..1e-2 all gave the same step to 1e-9 m).
 _SLACK_REG = 1e-4
-
-# Cost floor of the scaling, as in MPCController: the cost of a 1-mm error on every robot over the horizon [m^2].
-_COST_FLOOR = 1e-6
 
 
 def load_qp_solver(name):
@@ -311,7 +305,8 @@ class _Run:
         self.prob, self.best, self.st, self.budget_end, self.state = prob, best, settings, budget_end, state
         # cost scaled to O(1) at the warm start, as for SLSQP (MPCController._minimize)
         self.jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
-        self.evals = self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = 0
+        self.evals = self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
+        self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
         self.radius = settings.sqp_radius
@@ -333,16 +328,24 @@ class _Run:
         B[np.diag_indices(len(x))] += self.st.sqp_reg * max(float(B.diagonal().max(initial=0.0)), 1.0)
         return g, B, self.prob.constraints_jac(x)
 
-    def qp(self, x, g, B, c, A, active):
+    def qp(self, x, g, B, c, A, active, correction=False):
         """The QP of the module docstring in the trust region; its l1-elastic form when it is inconsistent.
 
-        Returns ``(d, y, active, lin_violation)``: the step, the row multipliers, the working set (bounds, then
-        rows), and the l1 violation of the linearized rows after the step.
+        A QP about the linearization (``x``, ``c``, ``A``) of an iteration found inconsistent stays so in a trust
+        region no larger, so after a rejected step its elastic form is solved directly (counted in ``known``); an
+        inconsistent second-order ``correction`` is not remembered.  Returns ``(d, y, active, lin_violation)``: the
+        step, the row multipliers, the working set (bounds, then rows), and the l1 violation of the rows after it.
         """
         P, m = len(x), len(c)
         lo = np.maximum(-self.ub - x, -self.radius)
         hi = np.minimum(self.ub - x, self.radius)
-        res = self.state.solve_qp(B, g, A, -c, lo, hi, active)
+        k = self.inconsistent
+        if k is not None and k[0] is x and k[1] is c and k[2] is A and self.radius <= k[3]:
+            self.known, res = self.known + 1, None
+        else:
+            res = self.state.solve_qp(B, g, A, -c, lo, hi, active)
+            if res is None and not correction:
+                self.inconsistent = (x, c, A, self.radius)
         if res is None:
             res = self._elastic(g, B, c, A, lo, hi)
         d, y, act, it = res
@@ -412,7 +415,7 @@ def _solve_selected(run, x, info):
         done = small and abs(ratio - 1.0) <= 0.5 and float((-ct).max(initial=0.0)) <= st.feas_tol
         if ratio < _ACCEPT and _violation1(ct) > lin_viol:
             run.soc += 1
-            p, _, _, _ = run.qp(x, g, B, ct - A @ d, A, act)
+            p, _, _, _ = run.qp(x, g, B, ct - A @ d, A, act, correction=True)
             ratio_c, xc, Jc, cc = _trial(run, x, p, J, c, viol, predicted)
             if ratio_c > ratio:
                 ratio, xt, Jt, ct, done = ratio_c, xc, Jc, cc, False
@@ -460,7 +463,8 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     budget_end : float
         ``time.perf_counter()`` deadline [s].
     info : dict
-        Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic``, ``extended`` and any message.
+        Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (of which ``elastic_known``
+        without posing the inconsistent QP again), ``extended`` and any message.
     state : SQPState, optional
         Carried across ticks by the controller (a fresh one when left out).
 
@@ -491,6 +495,6 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         status = "solver-error"
     state.remember(run.keys, run.active if run.iters else None)  # no QP solved: nothing to carry to the next tick
     info["nit"] = info.get("nit", 0) + run.iters
-    info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, extended=run.extended,
-                soc=run.soc, radius=run.radius, models=run.models)
+    info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
+                extended=run.extended, soc=run.soc, radius=run.radius, models=run.models)
     return status, run.x
