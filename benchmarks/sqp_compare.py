@@ -175,8 +175,9 @@ def summarize(name, recs, feas_tol):
     return row
 
 
-def captured_sets(quick):
-    """``[(name, controller, items)]``: the paper scenario's hardest active ticks and the formations' (Section 4)."""
+def captured_sets(quick, counts=None):
+    """``[(name, controller, items)]``: the paper scenario's hardest active ticks and the formations' (Section 4);
+    ``counts`` ``{N: problems}`` (default :data:`COUNTS`)."""
     sets = []
     if quick:
         sc = scenario_from_dict(formation_dict(3, 3), source="formation N=3 seed=3")
@@ -188,7 +189,7 @@ def captured_sets(quick):
     effort = [_timed_solve(ctrl, it)["nit"] for it in items]
     order = sorted(range(len(items)), key=lambda i: (-effort[i], items[i]["tick"]))[:PAPER_HARDEST]
     sets.append((f"paper, {PAPER_HARDEST} hardest", ctrl, [items[i] for i in sorted(order)]))
-    for n, n_max in COUNTS.items():
+    for n, n_max in (COUNTS if counts is None else counts).items():
         sc = scenario_from_dict(formation_dict(n, n), source=f"formation N={n} seed={n}")
         ctrl, items, _ = capture(sc, n_max, n)
         sets.append((f"formation N={n}", ctrl, items))
@@ -422,7 +423,7 @@ def print_loops(out):
             f"{k[:-3] if k.endswith('_ms') else k} {a[k] / b[k]:.2f}x" for k in ("median_ms", "p95_ms", "max_ms", "wall_s")))
 
 
-def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", "loops")):
+def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", "loops"), counts=None):
     """Run the parts and print their tables (benchmark of the SQP on Eqs. (21)-(25)).
 
     Parameters
@@ -435,6 +436,8 @@ def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", 
         Also write every number there.
     parts : iterable of str
         Of ``"problems"``, ``"qp"``, ``"loops"``.
+    counts : dict, optional
+        ``{N: problems}`` of the captured formations (default :data:`COUNTS`).
 
     Returns
     -------
@@ -449,7 +452,7 @@ def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", 
     out = {"loadavg_start": list(os.getloadavg()), "date": time.strftime("%Y-%m-%d %H:%M %Z"), "quick": quick}
     with threadpool_limits(limits=1, user_api="blas"):
         if "problems" in parts or "qp" in parts:
-            sets = captured_sets(quick)
+            sets = captured_sets(quick, counts)
         if "problems" in parts:
             print("captured problems: times [ms], gaps to IPOPT's cost (both feasible), violations on the full set")
             rows = []
@@ -489,8 +492,10 @@ def _cli(argv=None):
     ap.add_argument("--no-casadi", action="store_true", help="skip the IPOPT column")
     ap.add_argument("--json", default=None, help="write the results as JSON to this path")
     ap.add_argument("--parts", default="problems,qp,loops", help="comma-separated: problems, qp, loops")
+    ap.add_argument("--counts", default=None, help="captured formations as N:problems,... (default 3:40,10:30)")
     a = ap.parse_args(argv)
-    main(quick=a.quick, use_casadi=not a.no_casadi, json_path=a.json, parts=tuple(a.parts.split(",")))
+    counts = None if a.counts is None else {int(k): int(v) for k, v in (c.split(":") for c in a.counts.split(","))}
+    main(quick=a.quick, use_casadi=not a.no_casadi, json_path=a.json, parts=tuple(a.parts.split(",")), counts=counts)
 
 
 if __name__ == "__main__":
