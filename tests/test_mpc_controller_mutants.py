@@ -58,6 +58,12 @@ def _scenario(n=2, tau_ac=0.0, tau_ca_bar=0.0, controller=None, mpc=None):
     return scenario_from_dict(d)
 
 
+def _lines(n):
+    """``n`` robots on straight lines 3 m apart along x (6 m in 10 s): no pair ever near another."""
+    return [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
+            for i in range(n)]
+
+
 def _context(sc):
     net = sc.network
     lam = np.full(sc.n_robots, sc.controller.lam)
@@ -568,8 +574,7 @@ def test_pairs_exactly_rc1_plus_couple_apart_get_no_coupling_gain():
 
 def _network_scenario(**network):
     d = {"duration": 0.05, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.02, **network},
-         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
-                    for i in range(2)]}
+         "robots": _lines(2)}
     outages = d["network"].pop("outages", None)
     if outages is not None:
         d["outages"] = outages
@@ -603,8 +608,7 @@ def _fate_run(monkeypatch, spread, fate_margin=True, n=3, duration=0.06):
     monkeypatch.setattr(DelayedErrors, "fate_spread", lambda self, k: asked.append(k) or np.asarray(spread, float))
     d = {"duration": duration, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.0,
                                            "protocol": "packetized", "loss": 0.02},
-         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
-                    for i in range(n)]}
+         "robots": _lines(n)}
     sc = scenario_from_dict(d)
     ctrl = make_controller("mpc", sc, setting="corrected", fate_margin=fate_margin, time_budget=_TIME_BUDGET)
     radii = []
@@ -724,8 +728,7 @@ def test_summary_records_the_communication_graph_and_from_scenario_uses_the_scen
     from reference.graph import CommunicationGraph, graph_from_value
 
     d = {"duration": 0.05, "network": {"graph": {"kind": "edges", "edges": [[0, 1]]}},
-         "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
-                    for i in range(3)]}
+         "robots": _lines(3)}
     sc = scenario_from_dict(d)
     ctrl = MPCController.from_scenario(sc)
     assert ctrl.graph is sc.network.graph
@@ -742,8 +745,7 @@ def test_fate_margin_only_on_the_packetized_protocol_where_fates_are_uncertain()
     to be applied (:func:`fates_uncertain`); the estimator keeps the scenario's protocol."""
     def ctrl_for(protocol, loss, fate_margin=True):
         d = {"duration": 0.05, "network": {"protocol": protocol, "loss": loss},
-             "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i],
-                                  "duration": 10.0}} for i in range(2)]}
+             "robots": _lines(2)}
         sc = scenario_from_dict(d)
         ctrl = MPCController.from_scenario(sc, fate_margin=fate_margin)
         ctrl.reset(dataclasses.replace(_context(sc), protocol=protocol))
@@ -782,8 +784,7 @@ def test_a_tick_is_solved_again_without_the_margin_only_when_nothing_was_feasibl
         monkeypatch.setattr("reference.estimation.DelayedErrors.fate_spread", lambda self, k, s=spread: s)
         d = {"duration": 0.05, "network": {"delay_ac": {"kind": "constant", "value": 0.0}, "tau_ca_bar": 0.0,
                                            "protocol": "packetized", "loss": 0.02},
-             "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i],
-                                  "duration": 10.0}} for i in range(3)]}
+             "robots": _lines(3)}
         sc = scenario_from_dict(d)
         ctrl = MPCController.from_scenario(sc, fate_margin=True, time_budget=_TIME_BUDGET)
         per_tick = []
