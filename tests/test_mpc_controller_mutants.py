@@ -43,6 +43,12 @@ LAM = -10.0  # [1/s] the scenario default: K_ii = 10 1/s holds an error where it
 _TIME_BUDGET = 60.0
 
 
+def _lines(n):
+    """``n`` robots on straight lines 3 m apart along x (6 m in 10 s): no pair ever near another."""
+    return [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
+            for i in range(n)]
+
+
 def _scenario(n=2, tau_ac=0.0, tau_ca_bar=0.0, controller=None, mpc=None):
     """N robots on straight lines 3 m apart, no delay unless asked (m = 0, every sample fresh)."""
     d = {
@@ -50,18 +56,11 @@ def _scenario(n=2, tau_ac=0.0, tau_ca_bar=0.0, controller=None, mpc=None):
         "controller": dict(controller or {}),
         "network": {"delay_ac": {"kind": "constant", "value": tau_ac}, "tau_ca_bar": tau_ca_bar,
                     "delay_ca": {"kind": "constant", "value": tau_ca_bar / 2}},
-        "robots": [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
-                   for i in range(n)],
+        "robots": _lines(n),
     }
     if mpc is not None:
         d["mpc"] = mpc
     return scenario_from_dict(d)
-
-
-def _lines(n):
-    """``n`` robots on straight lines 3 m apart along x (6 m in 10 s): no pair ever near another."""
-    return [{"path": {"kind": "line", "start": [0.0, 3.0 * i], "end": [6.0, 3.0 * i], "duration": 10.0}}
-            for i in range(n)]
 
 
 def _context(sc):
