@@ -838,3 +838,17 @@ def test_the_estimator_keeps_the_plan_each_tick_sends_on_the_packetized_protocol
     for k in solved:
         np.testing.assert_array_equal(ctrl.estimator.plans[k], sent[k].plan)
         assert len(sent[k].plan) == ctrl.H
+
+
+def test_the_prediction_of_a_point_is_the_recursion_without_its_sensitivities():
+    """``MPCProblem.prediction(x)``: the errors and inputs of Eq. (22) at ``x``, the same object the cost reads, and
+    no sensitivities computed (the plan a packetized tick sends needs none); asking for them afterwards computes
+    them once (Remark 1)."""
+    _, prob, _ = _pair()
+    x = _diag(-3.0)
+    pred = prob.prediction(x)
+    assert pred._S is None
+    np.testing.assert_array_equal(pred.E, prob.pred.run(prob.scale * x, prob.E_hist, prob.u_hist).E)
+    assert prob.prediction(x) is pred and pred.U.shape == (prob.pred.H, 2, 2)
+    prob.evaluate(x)  # with the sensitivities
+    assert prob.prediction(x)._S is not None
