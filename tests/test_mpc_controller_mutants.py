@@ -32,7 +32,7 @@ from reference.geometry import pair_distances
 from reference.interfaces import ControlContext
 from reference.mpc import MPCController, MPCProblem, Predictor, resolve_settings
 from reference.mpc.checks import fates_uncertain
-from reference.mpc.controller import DESIRED_AHEAD
+from reference.mpc.controller import DESIRED_AHEAD, DESIRED_BEHIND
 from reference.scenario import scenario_from_dict
 from reference.scenario_sections import ControllerParams
 
@@ -550,12 +550,16 @@ def test_desired_positions_cache_keeps_the_window_in_use_and_answers_the_planner
         ticks = np.arange(lo, lo + 300)
         np.testing.assert_array_equal(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0])
         assert ctrl._qd_lo <= lo and ctrl._qd_lo + len(ctrl._qd) >= lo + 300  # the window in use is held
-        assert len(ctrl._qd) <= 300 + DESIRED_AHEAD  # and no more than it and the ticks ahead
+        assert len(ctrl._qd) <= DESIRED_BEHIND + 300 + DESIRED_AHEAD  # and no more than it and the margins
     calls = []
     planner.desired_series = lambda t, f=planner.desired_series: calls.append(len(t)) or f(t)
-    for lo in range(2000, 2000 + DESIRED_AHEAD + 2):  # a horizon moving one tick at a time
-        ctrl._desired(np.arange(lo, lo + 300))
-    assert calls == [300 + DESIRED_AHEAD] * 2  # refilled at the first tick, and DESIRED_AHEAD + 1 ticks on
+    for k in range(2000, 2000 + DESIRED_AHEAD + 2):  # as in a run: each tick its samples' past, then its horizon
+        ctrl._desired(np.arange(k - 5, k + 1))
+        ctrl._desired(np.arange(k, k + 300))
+    # the first tick fills the window for its samples, then for its horizon; the next refill is DESIRED_AHEAD + 1
+    # ticks on, when the horizon passes the ticks ahead (the samples' ticks stay inside the ticks behind)
+    full = DESIRED_BEHIND + 300 + DESIRED_AHEAD
+    assert calls == [DESIRED_BEHIND + 6 + DESIRED_AHEAD, full, full]
 
 
 def test_pairs_exactly_rc1_plus_couple_apart_get_no_coupling_gain():
@@ -668,8 +672,11 @@ def test_desired_positions_are_not_recomputed_for_the_window_already_held():
     planner.desired_series = lambda t, f=planner.desired_series: calls.append(len(t)) or f(t)
     ctrl._desired(np.arange(40, 90))
     ctrl._desired(np.arange(40, 90))
-    ctrl._desired(np.arange(40, 41))
-    assert calls == [50 + DESIRED_AHEAD]
+    first = ctrl._qd_lo
+    assert first == 40 - DESIRED_BEHIND
+    ctrl._desired(np.arange(first, first + 1))  # the window's first tick
+    ctrl._desired(np.arange(first + DESIRED_BEHIND + 50 + DESIRED_AHEAD - 1, first + DESIRED_BEHIND + 50 + DESIRED_AHEAD))
+    assert calls == [DESIRED_BEHIND + 50 + DESIRED_AHEAD]
 
 
 @pytest.mark.parametrize("warm", [True, False])

@@ -84,9 +84,11 @@ _SCALE = 10.0
 # Horizon-floor of the cost scaling: the cost of a 1-mm error on every robot over the horizon [m^2].
 _COST_FLOOR = 1e-6
 
-# Ticks of desired positions computed past a horizon's end when the cache is refilled (one planner call per this
-# many ticks on a path, instead of one per tick).
+# Ticks of desired positions computed past the largest tick asked for, and before the smallest, when the cache is
+# refilled: the horizon (ticks k..k+H) and the sample reconstruction (k-m_meas..k) then share one planner call per
+# DESIRED_AHEAD ticks, instead of one per tick.
 DESIRED_AHEAD = 256
+DESIRED_BEHIND = 64
 
 
 class _Budget(Exception):
@@ -379,17 +381,18 @@ class MPCController:
     def _desired(self, ticks):
         """Desired positions (T, N, 2) at ``ticks`` [m], cached until a detection bends a path (Section 2).
 
-        The cache is one window of consecutive ticks; a tick outside it recomputes the window from the smallest
-        tick asked for to ``DESIRED_AHEAD`` ticks past the largest, in one vectorized planner call.
+        The cache is one window of consecutive ticks; a tick outside it recomputes the window from
+        ``DESIRED_BEHIND`` ticks before the smallest tick asked for to ``DESIRED_AHEAD`` ticks past the largest, in
+        one vectorized planner call.
         """
         planner = self.ctx.planner
         ticks = np.asarray(ticks, dtype=int)
         version = planner.detected.tobytes()
         lo, hi = int(ticks.min()), int(ticks.max())
         if version != self._qd_version or lo < self._qd_lo or hi >= self._qd_lo + len(self._qd):
-            window = np.arange(lo, hi + 1 + DESIRED_AHEAD)
+            window = np.arange(lo - DESIRED_BEHIND, hi + 1 + DESIRED_AHEAD)
             self._qd, _ = planner.desired_series(window * self.delta)
-            self._qd_lo, self._qd_version = lo, version
+            self._qd_lo, self._qd_version = lo - DESIRED_BEHIND, version
         return self._qd[ticks - self._qd_lo]
 
     def _predictor(self, mm, bt, params):
