@@ -690,7 +690,7 @@ def test_the_sqp_state_is_made_at_reset_and_carried_to_every_tick(monkeypatch, w
 
     def spy(prob, x0, best, st, budget_end, info, state):
         status, x = real(prob, x0, best, st, budget_end, info, state)
-        seen.append((state, x.copy()))
+        seen.append((state, x.copy(), status))
         return status, x
 
     monkeypatch.setattr(controller_mod, "minimize_sqp", spy)
@@ -699,14 +699,16 @@ def test_the_sqp_state_is_made_at_reset_and_carried_to_every_tick(monkeypatch, w
         ctrl = MPCController(resolve_settings(solver="sqp", sqp_qp=qp, sqp_warm=warm, time_budget=_TIME_BUDGET),
                              1.0, 0.9, 0.75)
         ctrl.reset(_context(sc))
-        assert isinstance(ctrl._sqp_state, SQPState)
+        before = ctrl._sqp_state
+        assert isinstance(before, SQPState)
         seen.clear()
         run_scenario(sc, ctrl, seed=1, duration=0.05)  # resets the controller: a new state for the run
         state = ctrl._sqp_state
-        assert isinstance(state, SQPState) and state.qp == qp and state.warm is warm
-        assert len(seen) >= 2 and all(s is state for s, _ in seen)
+        assert isinstance(state, SQPState) and state is not before and state.qp == qp and state.warm is warm
+        assert len(seen) >= 2 and all(s is state for s, _, _ in seen)
         status, res = ctrl._minimize(*_one_problem(ctrl), {"nit": 0}, time.perf_counter() + 60.0)
         np.testing.assert_array_equal(res.x, seen[-1][1])
+        assert status == seen[-1][2]
     ctrl = MPCController(resolve_settings(solver="slsqp"), 1.0, 0.9, 0.75)
     ctrl.reset(_context(sc))
     seen.clear()
@@ -748,7 +750,7 @@ def test_summary_records_the_communication_graph_and_from_scenario_uses_the_scen
 
 def test_fate_margin_only_on_the_packetized_protocol_where_fates_are_uncertain():
     """``reset``: the fate margin is in force when asked for, on the packetized protocol, and where a plan can fail
-    to be applied (:func:`fates_uncertain`); the estimator keeps the scenario's protocol."""
+    to be applied (:func:`fates_uncertain`); the estimator keeps the protocol of the loop's context."""
     def ctrl_for(protocol, loss, fate_margin=True):
         d = {"duration": 0.05, "network": {"protocol": protocol, "loss": loss},
              "robots": _lines(2)}
@@ -844,7 +846,8 @@ def test_the_estimator_keeps_the_plan_each_tick_sends_on_the_packetized_protocol
     assert len(solved) >= 4
     for k in solved:
         np.testing.assert_array_equal(ctrl.estimator.plans[k], sent[k].plan)
-        assert len(sent[k].plan) == ctrl.H
+        np.testing.assert_array_equal(sent[k].plan[0], sent[k].u)
+        assert len(sent[k].plan) == ctrl.H and np.abs(sent[k].plan[1:]).max() > 0.0
 
 
 def test_the_prediction_of_a_point_is_the_recursion_without_its_sensitivities():

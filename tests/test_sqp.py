@@ -256,9 +256,9 @@ def test_benchmark_quick_mode_runs_and_counts():
     assert set(out["qp"]) >= {"daqp", "piqp", "daqp warm"}
 
 
-def test_formation_loops_quick_mode_keeps_the_radii_and_parses_its_cases(capsys):
-    """``python -m benchmarks.formation_loops --quick``: one line per (case, solver), the radii kept on a 1-s loop of
-    6 robots over a range graph with both solvers; a malformed case is one line naming ``--cases``."""
+def test_formation_loops_quick_mode_runs_both_solvers_and_parses_its_cases(capsys):
+    """``python -m benchmarks.formation_loops --quick`` (a smoke run: in its 1 s no pair comes near ``Rc1``): one
+    row and one line per (case, solver) with the case's graph; a malformed case is one line naming ``--cases``."""
     from benchmarks import formation_loops
 
     rows = formation_loops.main(cases=("6:range:3",), solvers=("slsqp", "sqp"), quick=True)

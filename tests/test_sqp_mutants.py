@@ -360,7 +360,8 @@ _COUNTS = {  # (seed, settings, warm start, (elastic QPs, corrections, extension
 @pytest.mark.parametrize("case", list(_COUNTS))
 def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case):
     """``nit`` QP steps (added to what ``info`` held), ``soc`` corrections, ``elastic`` inconsistent QPs (each
-    solved again in elastic form): the solver is called ``nit + soc + elastic`` times, ``qp_iter`` is the sum of
+    solved again in elastic form, ``elastic_known`` of them without posing the inconsistent QP again): the solver is
+    called ``nit + soc + elastic - elastic_known`` times, ``qp_iter`` is the sum of
     its iterations, ``models`` the Gauss-Newton models built, ``n_eval_sqp`` the cost evaluations, ``extended``
     the extensions of the selection inside the solves, ``radius`` the trust region at the end."""
     seed, over, start, (n_elastic, n_soc, n_extended) = _COUNTS[case]
@@ -837,7 +838,7 @@ def test_a_solve_ending_infeasible_on_left_out_rows_is_repeated_on_the_selection
 
 
 @pytest.mark.parametrize("seed, over, start, known", [
-    (6, dict(gain_bound=2.0), "zero", True),  # 45 elastic QPs, 15 corrections
+    (6, dict(gain_bound=2.0), "zero", True),  # many elastic QPs and corrections
     (5, dict(gain_bound=1.0), "hold", True),  # a hold start far past the bound
     (0, dict(sqp_radius=0.05, sqp_maxiter=3), "zero", False),  # inconsistent only after accepted steps
 ])
@@ -865,3 +866,27 @@ def test_an_inconsistent_qp_is_not_posed_again_about_the_same_linearization_in_a
     extra = len(rec2.solver_calls) - len(rec.solver_calls)
     assert extra == info["elastic_known"]
     assert sum(c[1] is None for c in rec2.solver_calls) - sum(c[1] is None for c in rec.solver_calls) == extra
+
+
+@pytest.mark.parametrize("seed, over, start", [(6, dict(gain_bound=2.0), "zero"), (5, dict(gain_bound=1.0), "hold")])
+def test_each_elastic_qp_is_warm_started_from_the_last_one_on_the_same_rows(monkeypatch, seed, over, start):
+    """The elastic QP of a solve starts from the working set the previous elastic QP of the same solve ended with
+    (the trust-region steps and their corrections pose nearly the same one again); the first of a solve, or the
+    first after the rows changed, starts cold."""
+    prob, st = _problem(seed), _settings(**over)
+    x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
+    P = prob.pred.P
+    starts = sorted(e["first_call"] for e in rec.solves)
+    elastic = [(i, call) for i, call in enumerate(rec.solver_calls)
+               if call[1] is not None and len(call[1][2]) == P + 2 * len(call[2])]
+    assert len(elastic) >= 3
+    warm = 0
+    for (i, (active, res, keys)), prev in zip(elastic, [None] + elastic[:-1]):
+        same_solve = prev is not None and max(s for s in starts if s <= i) <= prev[0]
+        if same_solve and prev[1][2] == keys:
+            warm += 1
+            np.testing.assert_array_equal(active, prev[1][1][2])
+        else:
+            assert active is None
+    assert warm >= 2
