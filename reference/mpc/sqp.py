@@ -118,8 +118,6 @@ def _daqp_adapter(daqp):
             sense[active > 0] = 1  # DAQP: active (1), at the lower bound (2)
             sense[active < 0] = 3
         d, _, flag, inf = daqp.solve(B, g, A, np.r_[hi, np.full(m, _INF)], np.r_[lo, lo_A], sense)
-        if flag < -1 and sense.any():  # a warm start DAQP could not work from (cycling, a singular set): cold
-            d, _, flag, inf = daqp.solve(B, g, A, np.r_[hi, np.full(m, _INF)], np.r_[lo, lo_A], np.zeros_like(sense))
         if flag == -1:  # infeasible
             return None
         if flag < 0:
