@@ -748,8 +748,10 @@ def test_a_tick_whose_first_qp_fails_leaves_no_working_set_for_the_next():
     had been a solved working set (the next tick starts cold)."""
     prob, st = _problem(0), _settings()
     x0 = np.zeros(prob.pred.P)
+    prob.select(x0, st.prune)
     state = sqp.SQPState("daqp")
-    state.next_active = frozenset({("p", 5, 0, 1)})
+    state.next_active = frozenset(sqp._row_keys(prob)[:1])  # a row of this selection: the guess marks it active
+    assert state.guess(sqp._row_keys(prob), prob.pred.P).min() == -1
 
     def failing(*args):
         raise SolverError("QP (DAQP): expected exit flag 1, got -5")
@@ -851,11 +853,26 @@ def test_an_inconsistent_qp_is_not_posed_again_about_the_same_linearization_in_a
     prob, st = _problem(seed), _settings(**over)
     x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
-    real_qp = sqp._Run.qp
+    real_qp, calls = sqp._Run.qp, []
 
-    def forgetful(run, *args, **kw):
+    def forgetful(run, x, g, B, c, A, active, correction=False):
+        """Poses every QP (no memory of inconsistent ones); logs each call and its first solver result."""
         run.inconsistent = None
-        return real_qp(run, *args, **kw)
+        entry = dict(objects=(x, c, A), radius=run.radius, correction=correction, first="none yet")
+        calls.append(entry)  # before the call: a call that raises is logged too
+        solve = run.state.solve_qp
+
+        def first(*a):
+            res = solve(*a)
+            if isinstance(entry["first"], str):
+                entry["first"] = res
+            return res
+
+        run.state.solve_qp = first
+        try:
+            return real_qp(run, x, g, B, c, A, active, correction=correction)
+        finally:
+            run.state.solve_qp = solve
 
     monkeypatch.setattr(sqp._Run, "qp", forgetful)
     status2, x2, info2, rec2, _ = _recorded_tick(monkeypatch, _problem(seed), st, x0)
@@ -866,6 +883,16 @@ def test_an_inconsistent_qp_is_not_posed_again_about_the_same_linearization_in_a
     extra = len(rec2.solver_calls) - len(rec.solver_calls)
     assert extra == info["elastic_known"]
     assert sum(c[1] is None for c in rec2.solver_calls) - sum(c[1] is None for c in rec.solver_calls) == extra
+    # the QPs left out are exactly those about the linearization (the same x, c, A objects) of the last QP of an
+    # iteration found inconsistent, in a region no larger; an inconsistent correction is not remembered
+    last, expected = None, 0
+    for e in calls:
+        if last is not None and all(a is b for a, b in zip(e["objects"], last[0])) and e["radius"] <= last[1]:
+            expected += 1
+            assert e["first"] is None  # it was inconsistent when posed again
+        elif e["first"] is None and not e["correction"]:
+            last = (e["objects"], e["radius"])
+    assert info["elastic_known"] == expected
 
 
 @pytest.mark.parametrize("seed, over, start", [(6, dict(gain_bound=2.0), "zero"), (5, dict(gain_bound=1.0), "hold")])
