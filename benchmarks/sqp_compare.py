@@ -1,6 +1,7 @@
 """The Gauss-Newton SQP beside SLSQP and IPOPT on the MPC of Eqs. (21)-(25): captured problems, QPs, closed loops.
 
-``python -m benchmarks.sqp_compare [--quick] [--no-casadi] [--json PATH] [--parts problems,qp,loops]``
+``python -m benchmarks.sqp_compare [--quick] [--no-casadi] [--json PATH] [--parts problems,qp,loops]
+[--counts N:K,...]``
 
 (problems) The problems of the ticks with active constraints (:func:`benchmarks.mpc_capture.capture`) of the
     paper scenario (``validation/scenarios/paper.toml``, seed 1; the :data:`PAPER_HARDEST` hardest by SLSQP's
@@ -21,9 +22,7 @@
     controller's ``step`` (median / p95 / max) and of its solver part (``_minimize``), wall time of the run,
     statuses and the smallest pair and obstacle distances.
 
-Until ``MPCController`` dispatches on ``[mpc] solver`` itself, :class:`SQPController` (a subclass whose
-``_minimize`` calls :func:`~reference.mpc.sqp.minimize_sqp`) stands in for it.  BLAS runs one thread
-(threadpoolctl); times are wall times on a shared machine, recorded with the load average.
+BLAS runs one thread (threadpoolctl); times are wall times, recorded with the load average.
 """
 
 from __future__ import annotations
@@ -37,7 +36,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import OptimizeResult
 from threadpoolctl import threadpool_limits
 
 from reference.assemble import run_scenario
@@ -59,28 +57,9 @@ RUNS = 3
 DISAGREE = 0.01
 
 
-class SQPController(MPCController):
-    """:class:`MPCController` whose minimizer is :func:`reference.mpc.sqp.minimize_sqp` when ``solver = "sqp"``."""
-
-    def reset(self, context):
-        """As :meth:`MPCController.reset`, plus the SQP's state across ticks (Remark 1)."""
-        super().reset(context)
-        self._sqp_state = sqp.SQPState(self.settings.sqp_qp, self.settings.sqp_warm)
-
-    def _minimize(self, prob, x0, best, info, budget_end):
-        if self.settings.solver != "sqp":
-            return super()._minimize(prob, x0, best, info, budget_end)
-        if getattr(self, "_sqp_state", None) is None:
-            self._sqp_state = sqp.SQPState(self.settings.sqp_qp, self.settings.sqp_warm)
-        status, x = sqp.minimize_sqp(prob, x0, best, self.settings, budget_end, info, self._sqp_state)
-        return status, OptimizeResult(x=x)
-
-
 def make_controller(scenario, solver, **overrides):
     """The corrected MPC with ``solver`` (the controller's own dispatch when it has one) (Eqs. (21)-(25))."""
-    native = hasattr(_controller_module, "minimize_sqp")
-    cls = MPCController if native else SQPController
-    return cls.from_scenario(scenario, setting="corrected", solver=solver, **overrides)
+    return MPCController.from_scenario(scenario, setting="corrected", solver=solver, **overrides)
 
 
 # ----------------------------------------------------------------------------- captured problems
@@ -481,9 +460,7 @@ def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", 
 
 def make_controller_like(ctrl, solver):
     """A copy of the capture's controller (its settings, its scenario's radii) with ``solver`` (Eqs. (21)-(25))."""
-    cls = MPCController if hasattr(_controller_module, "minimize_sqp") else SQPController
-    other = cls(replace(ctrl.settings, solver=solver), ctrl.q_weight, ctrl.rc1, ctrl.rc2)
-    return other
+    return MPCController(replace(ctrl.settings, solver=solver), ctrl.q_weight, ctrl.rc1, ctrl.rc2)
 
 
 def _cli(argv=None):
@@ -492,10 +469,17 @@ def _cli(argv=None):
     ap.add_argument("--no-casadi", action="store_true", help="skip the IPOPT column")
     ap.add_argument("--json", default=None, help="write the results as JSON to this path")
     ap.add_argument("--parts", default="problems,qp,loops", help="comma-separated: problems, qp, loops")
-    ap.add_argument("--counts", default=None, help="captured formations as N:problems,... (default 3:40,10:30)")
+    ap.add_argument("--counts", default=None, type=_counts, help="captured formations N:problems,... (default 3:40,10:30)")
     a = ap.parse_args(argv)
-    counts = None if a.counts is None else {int(k): int(v) for k, v in (c.split(":") for c in a.counts.split(","))}
-    main(quick=a.quick, use_casadi=not a.no_casadi, json_path=a.json, parts=tuple(a.parts.split(",")), counts=counts)
+    main(quick=a.quick, use_casadi=not a.no_casadi, json_path=a.json, parts=tuple(a.parts.split(",")), counts=a.counts)
+
+
+def _counts(text):
+    """``--counts``: ``N:problems,...`` -> ``{N: problems}``."""
+    try:
+        return {int(k): int(v) for k, v in (c.split(":") for c in text.split(","))}
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N:problems,... (as 3:40,20:20), got {text!r}") from None
 
 
 if __name__ == "__main__":
