@@ -2,7 +2,7 @@
 
 ``python -m benchmarks.formation_loops [--cases 20,50:range:3] [--solvers slsqp,sqp] [--quick] [--json PATH]``
 
-Each case is a formation of :func:`benchmarks.mpc_capture.formation_dict` (N robots on parallel lines whose
+Each case is a formation of :func:`validation.formation.formation_dict` (N robots on parallel lines whose
 planner corrections bring neighbours below ``Rc1``, seed N, 9 s) under the corrected MPC, with the communication
 graph of the case (``N`` alone: complete; ``N:range:R``: pairs within ``R`` m on the desired paths; ``N:knn:K``).
 Each (case, solver) is one closed loop; its per-tick controller time (``SimResult.solve_time``, the whole
@@ -26,7 +26,7 @@ from reference.assemble import run_scenario
 from reference.mpc import MPCController
 from reference.scenario import scenario_from_dict
 
-from .mpc_capture import formation_dict
+from validation.formation import formation_dict
 from .mpc_timing import tick_stats
 
 #: Default cases: N = 20 on the complete graph, N = 50 on a range graph of 3 m.
