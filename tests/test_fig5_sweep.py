@@ -10,12 +10,14 @@ from validation import fig5_sweep
 @pytest.mark.physics
 @pytest.mark.slow
 def test_quick_sweep_keeps_rc1_on_the_first_conflict_with_both_thinnings(tmp_path):
-    pytest.importorskip("mujoco")
+    mujoco = pytest.importorskip("mujoco")
     rows = fig5_sweep.main(tmp_path, quick=True, jobs=2)
     assert [(r["thin"], r["margin"]) for r in rows] == list(fig5_sweep.QUICK)
     data = json.loads((tmp_path / "fig5_sweep.json").read_text())
     assert data["quick"] is True and len(data["rows"]) == 2
-    assert "| thin |" in (tmp_path / "fig5_sweep.md").read_text()
+    assert data["mujoco_version"] == mujoco.__version__  # the runs depend on the MuJoCo build
+    assert "| thin |" in (tmp_path / "fig5_sweep.md").read_text() and f"MuJoCo {mujoco.__version__}," in \
+        (tmp_path / "fig5_sweep.md").read_text()
     for r in rows:
         assert r["duration"] == fig5_sweep.QUICK_DURATION
         # the default margin, first conflict: Eq. (5) at every plant step, and the margin accounting adds up

@@ -92,11 +92,16 @@ def settle_after_jump(scenario):
 
 
 def check_mujoco():
-    """Import ``mujoco`` or raise ImportError with the install hint (Section 4, Fig. 5 needs it)."""
+    """Import ``mujoco`` or raise ImportError with the install hint (Section 4, Fig. 5 needs it); its version.
+
+    The MuJoCo runs depend on the version (the same code gave other Fig. 5 numbers on another build), so the
+    figures record it.
+    """
     try:
-        import mujoco  # noqa: F401
+        import mujoco
     except ImportError as exc:  # also when sys.modules['mujoco'] is None
         raise ImportError(f"validation.fig5 needs the 'mujoco' package ({exc}). {INSTALL_HINT}") from exc
+    return mujoco.__version__
 
 
 def simulate_pair(scenario, duration=None, progress=False, mpc_overrides=MPC_OVERRIDES):
@@ -417,6 +422,7 @@ def main(out_dir="figures", quick=False, scenario=None):
     metrics["snapshot_times"] = times
     metrics["caption"] = caption(metrics)
     draw(sc, runs, times, metrics, out / "fig5.png")
+    metrics["mujoco_version"] = check_mujoco()
     write_json(out / "fig5.json", metrics)
     return metrics
 

@@ -114,7 +114,7 @@ def main(out_dir="figures", quick=False, jobs=2):
     -------
     list of dict
     """
-    check_mujoco()
+    version = check_mujoco()
     grid = list(QUICK) if quick else list(itertools.product(THINS, MARGINS))
     duration = QUICK_DURATION if quick else DURATION
     with ProcessPoolExecutor(max(1, jobs)) as ex:
@@ -123,10 +123,11 @@ def main(out_dir="figures", quick=False, jobs=2):
     out.mkdir(parents=True, exist_ok=True)
     md = table(rows)
     below = {t: sum(r["min_pair_distance"] < r["rc1"] for r in rows if r["thin"] == t) for t in sorted({r["thin"] for r in rows})}
-    head = (f"Fig. 5 scenario (scaled, Rc1 = {rows[0]['rc1']} m) on MuJoCo, first {duration:g} s, corrected MPC; "
+    head = (f"Fig. 5 scenario (scaled, Rc1 = {rows[0]['rc1']} m) on MuJoCo {version}, first {duration:g} s, corrected MPC; "
             f"command: `python -m validation.fig5_sweep{' --quick' if quick else ''}`. Runs below Rc1 per thin: {below}.\n\n")
     (out / "fig5_sweep.md").write_text(head + md + "\n")
-    write_json(out / "fig5_sweep.json", {"rows": rows, "below_rc1_per_thin": below, "quick": quick})
+    write_json(out / "fig5_sweep.json", {"rows": rows, "below_rc1_per_thin": below, "quick": quick,
+                                         "mujoco_version": version})
     print(head + md)
     return rows
 
