@@ -39,12 +39,7 @@ def as_array(name, value, shape=None, *, finite=True):
     except (TypeError, ValueError) as exc:
         raise ShapeError(f"{name}: expected a numeric array, got {type(value).__name__} ({exc})") from None
     if shape is not None:
-        ok = arr.ndim == len(shape)
-        if ok:
-            for s, a in zip(shape, arr.shape):
-                if s is not None and s != a:
-                    ok = False
-                    break
+        ok = arr.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, arr.shape))
         if not ok:
             raise ShapeError(
                 f"{name}: expected shape {_describe_shape(shape)}, got shape {arr.shape}"

@@ -391,7 +391,7 @@ def main(out_dir="figures", quick=False, scenario=None):
     ImportError
         Without ``mujoco`` (the message says how to install it).
     """
-    check_mujoco()
+    version = check_mujoco()
     sc = fig5_scenario() if scenario is None else load_scenario(scenario)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -422,7 +422,7 @@ def main(out_dir="figures", quick=False, scenario=None):
     metrics["snapshot_times"] = times
     metrics["caption"] = caption(metrics)
     draw(sc, runs, times, metrics, out / "fig5.png")
-    metrics["mujoco_version"] = check_mujoco()
+    metrics["mujoco_version"] = version
     write_json(out / "fig5.json", metrics)
     return metrics
 
