@@ -77,6 +77,7 @@ __all__ = [
     "pair_gamma_terms",
     "obstacle_gamma_terms",
     "gamma_bound",
+    "gamma_per_sample",
 ]
 
 # Below this distance [m] the direction of a pair is undefined; its unit vector is scaled down to zero
@@ -474,11 +475,31 @@ def gamma_bound(qd, obstacles, Rc1, Rc2, mask=None):
         [m]; may be zero or negative: then the terminal set of Eq. (25) is
         ``{0}`` or empty and Lemma 1 says nothing.
     """
+    return float(gamma_per_sample(qd, obstacles, Rc1, Rc2, mask=mask).min(initial=np.inf))
+
+
+def gamma_per_sample(qd, obstacles, Rc1, Rc2, mask=None):
+    """The bound of Eq. (28) at each sample: the minimum over the pairs (Eq. (26)) and the robot-obstacle
+    combinations (Eq. (27)) that ``mask`` keeps; :func:`gamma_bound` is its minimum over the samples.
+
+    A controller that moves a horizon along a series of samples takes the minimum of a slice of this instead of
+    calling :func:`gamma_bound` on every window: the same value, since a minimum is exact.
+
+    Parameters
+    ----------
+    qd, obstacles, Rc1, Rc2, mask
+        As for :func:`gamma_bound`.
+
+    Returns
+    -------
+    gamma : ndarray, shape (samples,)
+        [m]; ``+inf`` at every sample where no term counts (one robot and no obstacle).
+    """
     og = obstacle_gamma_terms(qd, obstacles, Rc2)
     if mask is not None:
         mask = np.asarray(mask, bool)
         if mask.shape != og.shape[1:]:
             raise ShapeError(f"mask: expected shape {og.shape[1:]} (robots, obstacles), got shape {mask.shape}")
         og = og[:, mask]
-    terms = np.concatenate([pair_gamma_terms(qd, Rc1).reshape(-1), og.reshape(-1)])
-    return float(terms.min()) if terms.size else float("inf")
+    terms = np.concatenate([pair_gamma_terms(qd, Rc1), og.reshape(len(og), -1)], axis=1)
+    return terms.min(axis=1, initial=np.inf)

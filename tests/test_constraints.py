@@ -11,6 +11,7 @@ from hypothesis.extra.numpy import arrays
 from reference import NonFiniteError, ParameterError, ShapeError
 from reference.constraints import (
     gamma_bound,
+    gamma_per_sample,
     obstacle_constraint,
     obstacle_constraint_gradient,
     obstacle_gamma_terms,
@@ -271,6 +272,10 @@ def test_eq28_gamma_bound_is_the_brute_force_min_of_eq26_and_eq27(f, obs, Rc1, R
     assert gamma_bound(qd, obs, Rc1, Rc2) == pytest.approx(expected, abs=1e-12)
     assert pair_gamma_terms(qd, Rc1).shape == (3, qd.shape[1] * (qd.shape[1] - 1) // 2)
     assert obstacle_gamma_terms(qd, obs, Rc2).shape == (3, qd.shape[1], len(obs))
+    per_sample = gamma_per_sample(qd, obs, Rc1, Rc2)  # what a moving horizon takes the minima of
+    assert per_sample.shape == (3,)
+    for s in range(3):
+        assert per_sample[s] == gamma_bound(qd[s:s + 1], obs, Rc1, Rc2)
 
 
 def test_eq28_degenerate_cases():

@@ -24,6 +24,7 @@ from reference.constraints import (
     terminal_constraint_gradient,
 )
 from reference.error_dynamics import predict, zoh_discretize
+from reference.geometry import pair_distances
 from reference.interfaces import ControlContext, Observation
 from reference.mpc import (
     BANDED_MAX_ROBOTS,
@@ -791,6 +792,28 @@ def test_desired_cache_is_the_planner_before_and_after_a_detection():
     assert len(ctrl._predictors) >= 1
 
 
+def test_horizon_terms_are_gamma_bound_and_the_closest_pair_distances_of_each_tick_horizon():
+    """MPCController._horizon_terms (minima of per-tick values cached with the desired window) gives, at every
+    tick of a run through the first detection, exactly Eq. (28)'s gamma_bound and the pairs' smallest distances
+    on that tick's horizon."""
+    sc = load_scenario(PAPER_TOML)
+    ctrl = MPCController.from_scenario(sc)
+    fresh, seen = ctrl._horizon_terms, []
+
+    def checked(k):
+        qd, gamma, closest = fresh(k)
+        known, mask = ctrl._held_obstacles()
+        assert gamma == gamma_bound(qd, known, ctrl.rc1, ctrl.rc2, mask=mask)
+        np.testing.assert_array_equal(closest, pair_distances(qd).min(axis=0))
+        seen.append((k, gamma))
+        return qd, gamma, closest
+
+    ctrl._horizon_terms = checked
+    run_scenario(sc, ctrl, seed=1, duration=3.2)  # the first detection is at t = 3.00 s
+    assert ctrl.ctx.planner.detected.any() and len(seen) > 300
+    assert seen[0][1] > 0 > seen[-1][1]  # the bent paths come below Rc1: gamma <= 0 after the detection
+
+
 def test_solver_exception_is_caught_counted_and_answered_with_the_fallback(monkeypatch):
     def boom(*a, **k):
         raise ValueError("synthetic failure")
@@ -948,7 +971,7 @@ def test_pairs_are_coupled_when_their_desired_distance_comes_below_rc1_plus_coup
     qd[:, 1, 0] = [3.0, 2.0, 1.19, 3.0]  # robot 1 comes to 1.19 m < 1.2 m of robot 0 at sample 2 only
     qd[:, 2, 0] = [10.0, 10.0, 10.0, 1.2 + 1.19]  # robot 2 stays 1.2 m from robot 1 at best: not coupled
     qd[3, 2, 0] = 3.0 + 1.2
-    assert ctrl._pairs_to_couple(qd) == [(0, 1)]
+    assert ctrl._pairs_to_couple(qd, pair_distances(qd).min(axis=0)) == [(0, 1)]
 
 
 def test_no_measurement_yet_answers_zero_with_its_status():

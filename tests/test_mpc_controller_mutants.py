@@ -570,9 +570,9 @@ def test_pairs_exactly_rc1_plus_couple_apart_get_no_coupling_gain():
     qd = np.zeros((3, 2, 2))
     qd[:, 1, 0] = lim
     assert pair_distances(qd).min() == lim
-    assert ctrl._pairs_to_couple(qd) == []
+    assert ctrl._pairs_to_couple(qd, pair_distances(qd).min(axis=0)) == []
     qd[1, 1, 0] = math.nextafter(lim, 0.0)
-    assert ctrl._pairs_to_couple(qd) == [(0, 1)]
+    assert ctrl._pairs_to_couple(qd, pair_distances(qd).min(axis=0)) == [(0, 1)]
 
 
 def _network_scenario(**network):
@@ -814,10 +814,10 @@ def test_pairs_coupled_over_a_range_graph_are_the_near_pairs_within_its_radius_a
     qd = np.zeros((3, 3, 2))
     qd[:, 1, 0] = [2.0, 1.2, 0.95]  # robot 1 comes within 1 m of robot 0 at the last tick only
     qd[:, 2, 0] = qd[:, 1, 0] + 1.3  # robot 2 stays 1.3 m from robot 1: near (< 1.4 m), never within 1 m
-    assert ctrl._pairs_to_couple(qd) == [(0, 1)]
+    assert ctrl._pairs_to_couple(qd, pair_distances(qd).min(axis=0)) == [(0, 1)]
     complete = MPCController(resolve_settings(couple=0.5), 1.0, 0.9, 0.75)
     complete.n = 3
-    assert complete._pairs_to_couple(qd) == [(0, 1), (1, 2)]
+    assert complete._pairs_to_couple(qd, pair_distances(qd).min(axis=0)) == [(0, 1), (1, 2)]
 
 
 def test_the_estimator_keeps_the_plan_each_tick_sends_on_the_packetized_protocol():

@@ -47,7 +47,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
 from ..conditions import mu_lower_bound
-from ..constraints import gamma_bound
+from ..constraints import gamma_per_sample
 from ..control_law import central_input_matrix
 from ..error_dynamics import zoh_discretize
 from ..estimation import DelayedErrors
@@ -196,8 +196,9 @@ class MPCController:
         self.estimator = DelayedErrors(self.model, protocol=context.protocol)  # samples and inputs sent (Fig. 2)
         self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
         # desired positions (T, N, 2) of the ticks _qd_lo, _qd_lo + 1, ..., valid while the planner's detections
-        # are unchanged (_qd_version)
+        # are unchanged (_qd_version); with them each tick's gamma of Eq. (28) and pair distances (_horizon_terms)
         self._qd, self._qd_lo, self._qd_version = np.empty((0, self.n, 2)), 0, None
+        self._qd_gamma, self._qd_pd = np.empty(0), np.empty((0, self.n * (self.n - 1) // 2))
         self._predictors = {}  # (m_meas, block pattern, parameters) -> Predictor (its band structure is reused)
         # the SQP's warm start across ticks (its QP solver is imported here: a missing package fails before a tick)
         self._sqp_state = SQPState(st.sqp_qp, st.sqp_warm) if st.solver == "sqp" else None
@@ -297,14 +298,13 @@ class MPCController:
         """
         st, model, H, n = self.settings, self.model, self.H, self.n
         u_hist = self.estimator.input_history(k)
-        qd = self._desired(k + np.arange(H + 1))
+        qd, gamma, closest = self._horizon_terms(k)
         known, obs_mask = self._held_obstacles()
-        gamma = gamma_bound(qd, known, self.rc1, self.rc2, mask=obs_mask)  # Eq. (28) over [t, t + Tp]
         use_terminal = st.terminal == "hard" or gamma > 0
         tau_ticks = max(1, int(round((self.ctx.tau_ca_bar + mm * self.delta) / self.delta)))
         term_ticks = np.arange(max(0, H - tau_ticks), H + 1)  # the window [t + Tp - tau, t + Tp] of Eq. (25)
         bt, blocks = self._blocks(k)
-        params, keys = self._decision_variables(blocks, self._pairs_to_couple(qd))
+        params, keys = self._decision_variables(blocks, self._pairs_to_couple(qd, closest))
         pred = self._predictor(mm, bt, params)
         w_stage, w_term, w_gain = cost_weights(H, self.delta, self.q_weight, st.terminal_cost, term_ticks,
                                                self.mu_used, model.Ad, st.gain_penalty, bt, params[:, 0], len(blocks))
@@ -336,14 +336,13 @@ class MPCController:
         uniq = np.unique(absb)
         return absb - uniq[0], [("abs", int(b)) for b in uniq]
 
-    def _pairs_to_couple(self, qd):
+    def _pairs_to_couple(self, qd, closest):
         """Pairs of the graph whose desired distance comes below ``Rc1 + couple`` in the horizon (Eqs. (14), (24)).
 
-        A pair is on the graph when it is an edge at some tick of the horizon, at the desired positions ``qd``
-        (known before the solve, so the variables are fixed for the tick; :mod:`reference.graph`).
+        ``closest``: each pair's smallest desired distance in the horizon [m].  A pair is on the graph when it is an
+        edge at some tick of the horizon, at the desired positions ``qd`` (:mod:`reference.graph`).
         """
         lim = self.rc1 + self.settings.couple
-        closest = pair_distances(qd).min(axis=0)
         near = [(int(i), int(j)) for (i, j), d in zip(pair_indices(self.n), closest) if d < lim]
         return self.graph.filter_pairs(near, qd)
 
@@ -393,7 +392,19 @@ class MPCController:
             window = np.arange(lo - DESIRED_BEHIND, hi + 1 + DESIRED_AHEAD)
             self._qd, _ = planner.desired_series(window * self.delta)
             self._qd_lo, self._qd_version = lo - DESIRED_BEHIND, version
+            known, obs_mask = self._held_obstacles()  # the detections of this version
+            self._qd_gamma = gamma_per_sample(self._qd, known, self.rc1, self.rc2, mask=obs_mask)
+            self._qd_pd = pair_distances(self._qd)
         return self._qd[ticks - self._qd_lo]
+
+    def _horizon_terms(self, k):
+        """Desired positions at ticks ``k..k+H``, ``gamma`` of Eq. (28) over ``[t, t + Tp]`` and each pair's
+        smallest desired distance there [m]: minima of the window's per-tick values (:meth:`_desired`), the same
+        numbers as :func:`~reference.constraints.gamma_bound` and :func:`~reference.geometry.pair_distances` on
+        the horizon's samples."""
+        qd = self._desired(k + np.arange(self.H + 1))
+        idx = slice(k - self._qd_lo, k - self._qd_lo + self.H + 1)
+        return qd, float(self._qd_gamma[idx].min(initial=np.inf)), self._qd_pd[idx].min(axis=0, initial=np.inf)
 
     def _predictor(self, mm, bt, params):
         """The :class:`Predictor` of this structure, built once (Remark 1)."""

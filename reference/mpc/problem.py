@@ -186,6 +186,7 @@ class MPCProblem:
         self.sel_obs = None  # (tick index, robot, obstacle) rows kept
         self._cons = None  # selected constraint values at the cached x
         self._viol = None  # full-set violation at the cached x
+        self._rows = None  # full_rows at the cached x
         self._rects = np.asarray(self.obstacles, float).reshape(-1, 4)
         self._held = np.argwhere(np.asarray(self.obs_mask, bool).reshape(self.pred.n, -1))  # (robot, obstacle)
 
@@ -197,7 +198,7 @@ class MPCProblem:
             self.n_eval += 1
             self._prediction = self.pred.run(self.scale * x, self.E_hist, self.u_hist)
             self._E = self._prediction.E
-            self._key, self._cons, self._viol = key, None, None
+            self._key, self._cons, self._viol, self._rows = key, None, None, None
         if sens:
             self._prediction.S
 
@@ -237,9 +238,14 @@ class MPCProblem:
             Eq. (23) at ticks ``1..H`` [m]; 1e9 where the robot is not held to the obstacle.
         terminal : ndarray, shape (len(term_ticks),) or (0,)
             Eq. (25) as ``gamma^2 - ||E||^2`` [m^2] on the terminal window (empty without terminal constraint).
+
+        Cached by ``x`` (the warm start's violation, the selection and the best-point check read the same rows): do
+        not modify them.
         """
         self.evaluate(x, sens=False)
-        return self._pair_full(), self._obs_full(), self._term_rows()
+        if self._rows is None:
+            self._rows = (self._pair_full(), self._obs_full(), self._term_rows())
+        return self._rows
 
     def _pair_full(self):
         return pair_rows((self.qd + self._E)[1:], self.pairs, self.rc1)
