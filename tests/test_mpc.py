@@ -159,6 +159,29 @@ def test_remark1_sensitivities_without_delay_and_a_block_begun_on_the_last_tick(
     assert np.abs(S[1, :, :, :4]).max() > 0 and np.abs(S[10, :, :, 4:]).max() > 0 and not S[9, :, :, 4:].any()
 
 
+@pytest.mark.parametrize("shuffle", [False, True])
+def test_remark1_chunked_sensitivities_stacked_over_coupling_groups_of_different_widths(shuffle):
+    """The chunked predictor carries one column per parameter of the widest coupling group (robot r's column c is
+    the c-th parameter of r's group): groups of 3, 2 and 1 robots, a robot with no gain at all, blocks begun at
+    different ticks and zero-gain ticks; parameters in block order (columns begun per block) or shuffled."""
+    rng = np.random.default_rng(7)
+    n, H, mm = 9, 40, 1
+    model = zoh_discretize(np.linspace(-11.0, -7.0, n), 0.01, 0.025, n)
+    bt = np.r_[np.full(3, -1), np.arange(H - 3) // 13]
+    edges = [(0, 1), (1, 2), (3, 4), (7, 8)]  # robot 5 alone, robot 6 without any gain
+    params = [(b, i, i) for b in range(bt.max() + 1) for i in range(n) if i != 6]
+    params += [(b, i, j) for b in range(bt.max() + 1) for i, j in edges for i, j in ((i, j), (j, i))]
+    params.sort()  # block order
+    if shuffle:
+        params = [params[k] for k in rng.permutation(len(params))]
+    pred = Predictor(model, mm, H, bt, params, method="chunked")
+    assert pred.width == 3 * 7 < pred.P  # robots 0-2 (the widest group): 3 diagonal and 4 coupling gains per block
+    _methods_agree_with_predict_and_finite_differences(model, mm, bt, params, seed=3)
+    S = pred.run(rng.normal(scale=3.0, size=len(params)), rng.normal(size=(mm + 1, n, 2)),
+                 rng.normal(size=(model.m + 1, n, 2))).S
+    assert not S[:, 6].any()  # no gain acts on robot 6
+
+
 def test_remark1_banded_sensitivities_with_interleaved_parameter_blocks():
     """Parameters listed block 0, block 1, block 0, ... (a block's columns not contiguous): same sensitivities."""
     model = zoh_discretize(-8.0, 0.01, 0.025, 2)

@@ -35,7 +35,7 @@ from scipy.linalg.lapack import dtbtrs
 from ..exceptions import ParameterError, SolverError
 from ..interfaces import TIME_SLACK
 
-__all__ = ["BANDED_MAX_ROBOTS", "loop_delay_bound", "Predictor", "Prediction"]
+__all__ = ["BANDED_MAX_ROBOTS", "coupling_blocks", "loop_delay_bound", "Predictor", "Prediction"]
 
 #: Up to this many robots :class:`Predictor` uses the banded solve, above it the chunked recursion
 #: (measured crossover on this machine: about equal at N = 7-8, chunked 1.5-3x faster at N = 10-20;
@@ -70,6 +70,34 @@ def loop_delay_bound(delta, tau_ac_bar, tau_ca_bar):
         return math.inf
     ticks = max(0, math.ceil(tau_ac_bar / delta - TIME_SLACK))
     return ticks * delta + tau_ca_bar
+
+
+def coupling_blocks(pred):
+    """Robots and parameters of each group of robots coupled by the gains (Eq. (14): ``k_ij != 0`` couples i, j).
+
+    The error of robot ``r`` depends only on the gains of the robots coupled to it (Eq. (13) row by row), so the
+    sensitivities vanish across groups and the Gauss-Newton Hessian is block diagonal in them.
+
+    Parameters
+    ----------
+    pred : reference.mpc.predictor.Predictor
+
+    Returns
+    -------
+    list of (ndarray, ndarray)
+        ``(robots, parameters)`` of each group, as index arrays.
+    """
+    group = np.arange(pred.n)  # label propagation over the coupling edges i - j (N passes at most)
+    for _ in range(pred.n):
+        low = np.minimum(group[pred.p_row], group[pred.p_col])
+        new = group.copy()
+        np.minimum.at(new, pred.p_row, low)
+        np.minimum.at(new, pred.p_col, low)
+        if np.array_equal(new, group):
+            break
+        group = new
+    out = [(np.flatnonzero(group == r), np.flatnonzero(group[pred.p_row] == r)) for r in np.unique(group)]
+    return [(robots, params) for robots, params in out if len(params)]
 
 
 class Prediction:
@@ -300,20 +328,29 @@ class Predictor:
         self.scalar = bool(np.all(model.lam == model.lam[0]))
         self.powA_s = float(model.Ad[0]) ** j
         self.conv_s = np.tril(float(model.Ad[0]) ** np.maximum(lag, 0))
-        # Parameters ordered by block: each chunk only carries the columns of the blocks begun so far
-        # (prefix[n] of them at tick n).
-        if (P == 0 or bool(np.all(np.diff(self.p_block) >= 0))) and H:
-            self.prefix = np.searchsorted(self.p_block, self.bt, side="right")
-            self.prefix[self.bt < 0] = 0
-            self.prefix = np.maximum.accumulate(self.prefix)
-        else:
-            self.prefix = np.full(H, P)
+        # Sensitivity columns stacked over the coupling groups: robot r's column c is the c-th parameter of r's
+        # group (the sensitivities vanish across groups), so a chunk carries the widest group's columns, not P.
+        groups = coupling_blocks(self)
+        self.col = np.zeros(P, int)
+        for _, params in groups:
+            self.col[params] = np.arange(len(params))
+        self.width = max((len(params) for _, params in groups), default=0)
+        self._unstack = [(robots[:, None], params[None, :], np.arange(len(params))[None, :])
+                         for robots, params in groups]  # index arrays: stacked column -> S[..., p]
+        self._by_col = np.argsort(self.col, kind="stable")  # parameters by column: col < c is a prefix of it
+        self._col_sorted = self.col[self._by_col]
+        # Parameters ordered by block (each group's then too): a chunk only carries the columns of the blocks begun
+        # so far, prefix_s[n] at tick n, the most parameters of one group whose blocks have begun.
+        self.prefix_s = np.full(H, self.width)
+        if groups and H and bool(np.all(np.diff(self.p_block) >= 0)):
+            begun = [np.searchsorted(self.p_block[params], self.bt, side="right") for _, params in groups]
+            self.prefix_s = np.maximum.accumulate(np.where(self.bt < 0, 0, np.max(begun, axis=0)))
 
     def _chunked(self, theta, E_hist, u_hist, sens):
         """Errors from tick ``-m_meas`` on (mm + H + 1, N, 2), sensitivities from tick 0 on (or None), gains per tick."""
         n, H, C = self.n, self.H, self.C
         mm, m = self.mm, self.m
-        P = self.P if sens else 0
+        P = self.width if sens else 0  # stacked sensitivity columns (_init_chunked)
         Kt = self._gains_per_tick(theta)
         # Z[..., 0] = E and Z[..., 1:] = dE/dtheta; V[..., 0] = u and V[..., 1:] = du/dtheta
         Z = np.zeros((mm + H + 1, n, 2, 1 + P))
@@ -327,7 +364,6 @@ class Predictor:
             G0 = self.model.G0[:, None, None]
             G1 = self.model.G1[:, None, None]
         e0, u0 = mm, m + 1  # E indices start at tick -mm, u indices at tick -(m+1)
-        pidx = np.arange(self.P)
         e_done = 0  # E known up to tick e_done
         u_done = -1  # u known up to tick u_done
         while e_done < H:
@@ -336,13 +372,14 @@ class Predictor:
             if u_hi > u_done:
                 a, b = u_done + 1, u_hi + 1
                 c = b - a
-                pa = int(self.prefix[b - 1]) if P else 0
+                pa = int(self.prefix_s[b - 1]) if P else 0
                 Zd = Z[a - mm + e0 : b - mm + e0, :, :, : 1 + pa]  # (c, N, 2, 1+pa)
                 Vc = np.matmul(Kt[a:b], Zd.reshape(c, n, 2 * (1 + pa))).reshape(c, n, 2, 1 + pa)
                 if pa:
                     # direct term: d u_i / d theta_p = E_j for the parameter (block, i, j) in use at the tick
-                    X = Zd[..., 0][:, self.p_col[:pa], :] * self.mask[a:b, :pa, None]  # (c, pa, 2)
-                    Vc[:, self.p_row[:pa], :, 1 + pidx[:pa]] += X.transpose(1, 0, 2)
+                    sel = self._by_col[: np.searchsorted(self._col_sorted, pa)]  # the parameters of columns < pa
+                    X = Zd[..., 0][:, self.p_col[sel], :] * self.mask[a:b, sel, None]  # (c, k, 2)
+                    Vc[:, self.p_row[sel], :, 1 + self.col[sel]] += X.transpose(1, 0, 2)
                 V[a + u0 : b + u0, :, :, : 1 + pa] = Vc
                 u_done = u_hi
             # errors computable: E[n+1] = Ad E[n] + G0 u[n-m] + G1 u[n-m-1]  ->  n <= u_done + m
@@ -350,7 +387,7 @@ class Predictor:
             c = e_hi - e_done
             lo = e_done - m + u0
             last_u = e_hi - 1 - m  # newest input this chunk uses
-            pe = int(self.prefix[min(max(last_u, 0), H - 1)]) if (P and last_u >= 0) else 0
+            pe = int(self.prefix_s[min(max(last_u, 0), H - 1)]) if (P and last_u >= 0) else 0
             w = 1 + pe
             base = Z[e_done + e0, :, :, :w]
             if self.scalar:
@@ -360,7 +397,12 @@ class Predictor:
                 W = G0 * V[lo : lo + c, :, :, :w] + G1 * V[lo - 1 : lo - 1 + c, :, :, :w]
                 Z[e_done + 1 + e0 : e_hi + 1 + e0, :, :, :w] = self.powA[:c, :, None, None] * base[None] + np.einsum("abn,bnkp->ankp", self.conv[:c, :c], W)
             e_done = e_hi
-        return Z[:, :, :, 0], (Z[e0:, :, :, 1:] if sens else None), Kt
+        if not sens:
+            return Z[:, :, :, 0], None, Kt
+        S = np.zeros((H + 1, n, 2, self.P))
+        for robots, params, cols in self._unstack:
+            S[:, robots, :, params] = Z[e0:, robots, :, 1 + cols]
+        return Z[:, :, :, 0], S, Kt
 
 
 def _tb_solve(ab, b):

@@ -46,6 +46,7 @@ import time
 import numpy as np
 
 from ..exceptions import ParameterError, SolverError
+from .predictor import coupling_blocks
 
 __all__ = ["QP_SOLVERS", "SQPState", "minimize_sqp", "gauss_newton", "coupling_blocks", "load_qp_solver"]
 
@@ -226,34 +227,6 @@ class SQPState:
             return
         rows = active[len(active) - len(keys):]
         self.next_active = frozenset((k[0], k[1] - 1) + k[2:] for k, a in zip(keys, rows) if a)
-
-
-def coupling_blocks(pred):
-    """Robots and parameters of each group of robots coupled by the gains (Eq. (14): ``k_ij != 0`` couples i, j).
-
-    The error of robot ``r`` depends only on the gains of the robots coupled to it (Eq. (13) row by row), so the
-    sensitivities vanish across groups and the Gauss-Newton Hessian is block diagonal in them.
-
-    Parameters
-    ----------
-    pred : reference.mpc.predictor.Predictor
-
-    Returns
-    -------
-    list of (ndarray, ndarray)
-        ``(robots, parameters)`` of each group, as index arrays.
-    """
-    group = np.arange(pred.n)  # label propagation over the coupling edges i - j (N passes at most)
-    for _ in range(pred.n):
-        low = np.minimum(group[pred.p_row], group[pred.p_col])
-        new = group.copy()
-        np.minimum.at(new, pred.p_row, low)
-        np.minimum.at(new, pred.p_col, low)
-        if np.array_equal(new, group):
-            break
-        group = new
-    out = [(np.flatnonzero(group == r), np.flatnonzero(group[pred.p_row] == r)) for r in np.unique(group)]
-    return [(robots, params) for robots, params in out if len(params)]
 
 
 def gauss_newton(prob, x, blocks=None):
