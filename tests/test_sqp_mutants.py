@@ -175,6 +175,39 @@ def test_an_inconsistent_qp_takes_the_step_of_its_l1_elastic_form(name):
         assert run.elastic == count
 
 
+@pytest.mark.parametrize("m, sparse_expected", [(45, True), (44, False)])
+def test_a_large_elastic_qp_goes_to_sparse_piqp_and_has_the_dense_solvers_optimum(m, sparse_expected):
+    """An elastic QP of ``P + 2m >= ELASTIC_SPARSE_MIN`` (60 + 90 = 150) is solved by PIQP's sparse solver, a
+    smaller one (148) by the tick's QP solver; either way the step and slacks reach the optimum DAQP finds on the
+    dense form (the same objective; the rows ``c + A d + s >= 0`` and the box held)."""
+    assert sqp.ELASTIC_SPARSE_MIN == 150
+    rng = np.random.default_rng(5)
+    P = 60
+    M = rng.normal(size=(P, P))
+    B, g = M @ M.T / P + np.eye(P), rng.normal(size=P)
+    A = rng.normal(size=(m, P))
+    A[1::2] = -A[::2][: m // 2]  # rows a d >= 1 and -a d >= 1: inconsistent
+    c = -np.ones(m)
+    lo, hi = np.full(P, -0.5), np.full(P, 0.5)
+    run = _bare_run("daqp")
+    calls = []
+    sparse_solve = run.state.solve_sparse
+    run.state.solve_sparse = lambda *a: calls.append(1) or sparse_solve(*a)
+    d, y, active, it = run._elastic(g, B, c, A, lo, hi)
+    assert bool(calls) == sparse_expected
+    run.state.solve_sparse = None  # the dense form, in DAQP
+    d_dense = run._elastic(g, B, c, A, lo, hi)[0]
+    nu = max(run.nu, run.st.sqp_elastic)
+
+    def objective(z):
+        x, s = z[:P], z[P:]
+        return 0.5 * x @ B @ x + g @ x + nu * s.sum() + 0.5 * sqp._SLACK_REG * s @ s
+
+    assert objective(d) == pytest.approx(objective(d_dense), rel=1e-7)
+    assert np.all(c + A @ d[:P] + d[P:] >= -1e-7) and np.all(d[P:] >= -1e-9)
+    assert np.all(np.abs(d[:P]) <= 0.5 + 1e-9)
+
+
 def test_an_elastic_qp_reported_infeasible_is_a_solver_error_saying_so():
     """The elastic QP always has a feasible point; a solver that reports otherwise ends the solve with a
     SolverError whose message says which QP and why that is wrong."""
@@ -274,19 +307,24 @@ def _hold(prob):
 
 
 class _Recorder:
-    """Wraps the QP solver of ``state`` and the SQP's model, QP step, trial and solves: records, in order, what
+    """Wraps the QP solvers of ``state`` and the SQP's model, QP step, trial and solves: records, in order, what
     each was given and answered (``events``), and every solver call (``solver_calls``: its warm start and result)."""
 
     def __init__(self, monkeypatch, state):
         self.solver_calls, self.events, self.solves, self.models, self.values = [], [], [], 0, 0
         self.keys = None  # the rows of the QP being solved
+        self.sparse_calls = 0  # of the solver calls, those to PIQP's sparse solver
         real_solver, real_model, real_qp = state.solve_qp, sqp._Run.model, sqp._Run.qp
         real_trial, real_solve, real_gn, real_value = sqp._trial, sqp._solve_selected, sqp.gauss_newton, sqp._Run.value
 
-        def solver(B, g, A, lo_A, lo, hi, active):
-            res = real_solver(B, g, A, lo_A, lo, hi, active)
-            self.solver_calls.append((None if active is None else active.copy(), res, self.keys))
-            return res
+        def recorded(real, sparse=False):
+            def solver(B, g, A, lo_A, lo, hi, active):
+                res = real(B, g, A, lo_A, lo, hi, active)
+                self.solver_calls.append((None if active is None else active.copy(), res, self.keys))
+                self.sparse_calls += sparse
+                return res
+
+            return solver
 
         def model(run, x):
             out = real_model(run, x)
@@ -325,7 +363,9 @@ class _Recorder:
             self.values += 1
             return real_value(run, x)
 
-        state.solve_qp = solver
+        state.solve_qp = recorded(real_solver)
+        if state.solve_sparse is not None:  # the large elastic QPs (sqp.ELASTIC_SPARSE_MIN)
+            state.solve_sparse = recorded(state.solve_sparse, sparse=True)
         for name, f in (("model", model), ("qp", qp), ("value", value)):
             monkeypatch.setattr(sqp._Run, name, f)
         for name, f in (("_trial", trial), ("_solve_selected", solve), ("gauss_newton", gauss_newton)):
@@ -367,7 +407,10 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     seed, over, start, (n_elastic, n_soc, n_extended) = _COUNTS[case]
     prob, st = _problem(seed), _settings(**over)
     x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
-    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0, info={"nit": 5})
+    if case != "small radius":  # its elastic QPs go to sparse PIQP (ELASTIC_SPARSE_MIN); the others' paths are DAQP's
+        monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 10**9)
+    status, x, info, rec, state = _recorded_tick(monkeypatch, prob, st, x0, info={"nit": 5})
+    assert (rec.sparse_calls > 0) == (case == "small radius")
     assert status is None
     run = rec.solves[0]["run"]
     inconsistent = sum(call[1] is None for call in rec.solver_calls)
@@ -899,7 +942,9 @@ def test_an_inconsistent_qp_is_not_posed_again_about_the_same_linearization_in_a
 def test_each_elastic_qp_is_warm_started_from_the_last_one_on_the_same_rows(monkeypatch, seed, over, start):
     """The elastic QP of a solve starts from the working set the previous elastic QP of the same solve ended with
     (the trust-region steps and their corrections pose nearly the same one again); the first of a solve, or the
-    first after the rows changed, starts cold."""
+    first after the rows changed, starts cold.  On the dense path, in DAQP (PIQP's sparse solver, which takes the
+    large elastic QPs, takes no warm start): these elastic QPs are made dense whatever their size."""
+    monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 10**9)
     prob, st = _problem(seed), _settings(**over)
     x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)

@@ -44,6 +44,7 @@ import importlib
 import time
 
 import numpy as np
+from scipy import sparse
 
 from ..exceptions import ParameterError, SolverError
 from .predictor import coupling_blocks
@@ -129,11 +130,15 @@ def _daqp_adapter(daqp):
     return solve
 
 
-def _piqp_adapter(piqp):
+def _piqp_adapter(piqp, sparse=False):
+    """PIQP's dense solver, or with ``sparse`` its sparse one (``B`` and ``A`` then scipy.sparse CSC matrices)."""
     def solve(B, g, A, lo_A, lo, hi, active):
-        s = piqp.DenseSolver()
+        s = piqp.SparseSolver() if sparse else piqp.DenseSolver()
         s.settings.verbose = False
-        s.setup(np.asfortranarray(B), g, None, None, np.asfortranarray(-A), None, -lo_A, lo, hi)
+        if sparse:
+            s.setup(B, g, None, None, -A, None, -lo_A, lo, hi)
+        else:
+            s.setup(np.asfortranarray(B), g, None, None, np.asfortranarray(-A), None, -lo_A, lo, hi)
         st = s.solve()
         if st == piqp.PIQP_PRIMAL_INFEASIBLE:
             return None
@@ -148,6 +153,11 @@ def _piqp_adapter(piqp):
 
 
 _ADAPTERS = {"daqp": _daqp_adapter, "piqp": _piqp_adapter}
+
+#: An l1-elastic QP of at least this size (``P + 2m``: gains, slacks, rows) goes to PIQP's sparse solver: its slack
+#: block is diagonal, which a dense solver factorizes in full (N = 50: 2.5 s in DAQP, 15-22 ms in sparse PIQP; the
+#: paper scenario's, at most 55, stay in DAQP: 0.1-0.2 ms against 0.6-0.8 ms; benchmarks/README.md, 2026-12-24).
+ELASTIC_SPARSE_MIN = 150
 
 
 # ----------------------------------------------------------------------------- the SQP
@@ -187,11 +197,21 @@ class SQPState:
         A name of :data:`QP_SOLVERS`.
     warm : bool
         Carry the active set across ticks (else every tick starts from an empty active set).
+
+    Attributes
+    ----------
+    solve_sparse : callable or None
+        PIQP's sparse solver, for the elastic QPs of at least :data:`ELASTIC_SPARSE_MIN` (None without PIQP: they
+        stay with ``qp``).
     """
 
     def __init__(self, qp="daqp", warm=True):
         self.qp = qp
         self.solve_qp = load_qp_solver(qp)
+        try:  # the sparse solver of the large elastic QPs (ELASTIC_SPARSE_MIN), where PIQP is installed
+            self.solve_sparse = _piqp_adapter(importlib.import_module("piqp"), sparse=True)
+        except ImportError:
+            self.solve_sparse = None
         self.warm = bool(warm)
         self.next_active = frozenset()  # keys, in the next tick's labels
         self._blocks = {}  # (N, parameters) -> coupling_blocks (the controller reuses its predictors likewise)
@@ -330,14 +350,19 @@ class _Run:
         """``min 0.5 d'Bd + g'd + nu_e sum(s)``, ``c + A d + s >= 0``, ``s >= 0`` (Fletcher's Sl1QP subproblem)."""
         P, m = len(g), len(c)
         self.elastic += 1
-        Be = np.zeros((P + m, P + m))
-        Be[:P, :P] = B
-        Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
         ge = np.r_[g, np.full(m, max(self.nu, self.st.sqp_elastic))]
-        # warm start: the working set of the tick's last elastic QP on the same rows (nearly the same QP again)
-        warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
-        res = self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, np.r_[lo, np.zeros(m)],
-                                  np.r_[hi, np.full(m, _INF)], warm)
+        bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, _INF)])
+        if self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN:
+            Bs = sparse.block_diag([sparse.csc_matrix(B), sparse.identity(m, format="csc") * _SLACK_REG], "csc")
+            As = sparse.hstack([sparse.csc_matrix(A), sparse.identity(m, format="csc")], "csc")
+            res = self.state.solve_sparse(Bs, ge, As, -c, *bounds, None)
+        else:
+            Be = np.zeros((P + m, P + m))
+            Be[:P, :P] = B
+            Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
+            # warm start: the working set of the tick's last elastic QP on the same rows (nearly the same QP again)
+            warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
+            res = self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, *bounds, warm)
         if res is None:
             raise SolverError("QP: the l1-elastic subproblem was reported infeasible (it has a feasible point)")
         self.elastic_active, self.elastic_keys = res[2], self.keys
