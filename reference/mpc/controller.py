@@ -198,7 +198,7 @@ class MPCController:
         # desired positions (T, N, 2) of the ticks _qd_lo, _qd_lo + 1, ..., valid while the planner's detections
         # are unchanged (_qd_version); with them each tick's gamma of Eq. (28) and pair distances (_horizon_terms)
         self._qd, self._qd_lo, self._qd_version = np.empty((0, self.n, 2)), 0, None
-        self._qd_gamma, self._qd_pd = np.empty(0), np.empty((0, self.n * (self.n - 1) // 2))
+        self._qd_gamma = self._qd_pd = None
         self._predictors = {}  # (m_meas, block pattern, parameters) -> Predictor (its band structure is reused)
         # the SQP's warm start across ticks (its QP solver is imported here: a missing package fails before a tick)
         self._sqp_state = SQPState(st.sqp_qp, st.sqp_warm) if st.solver == "sqp" else None
