@@ -479,21 +479,10 @@ def gamma_bound(qd, obstacles, Rc1, Rc2, mask=None):
 
 
 def gamma_per_sample(qd, obstacles, Rc1, Rc2, mask=None):
-    """The bound of Eq. (28) at each sample: the minimum over the pairs (Eq. (26)) and the robot-obstacle
-    combinations (Eq. (27)) that ``mask`` keeps; :func:`gamma_bound` is its minimum over the samples.
-
-    A controller that moves a horizon along a series of samples takes the minimum of a slice of this instead of
-    calling :func:`gamma_bound` on every window: the same value, since a minimum is exact.
-
-    Parameters
-    ----------
-    qd, obstacles, Rc1, Rc2, mask
-        As for :func:`gamma_bound`.
-
-    Returns
-    -------
-    gamma : ndarray, shape (samples,)
-        [m]; ``+inf`` at every sample where no term counts (one robot and no obstacle).
+    """Eq. (28) at each sample (arguments as for :func:`gamma_bound`, its minimum over the samples): the minimum
+    over the pairs (Eq. (26)) and the robot-obstacle combinations (Eq. (27)) that ``mask`` keeps [m], shape
+    (samples,), ``+inf`` where no term counts.  A moving horizon takes the minimum of a slice of it: the same value
+    as :func:`gamma_bound` on the window, since a minimum is exact.
     """
     og = obstacle_gamma_terms(qd, obstacles, Rc2)
     if mask is not None:
