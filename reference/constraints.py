@@ -398,8 +398,8 @@ def _desired(qd):
     qd = as_array("qd", qd)
     if qd.ndim == 2:
         qd = qd[None]
-    if qd.ndim != 3 or qd.shape[-1] != 2:
-        raise ShapeError(f"qd: expected shape (N, 2) or (samples, N, 2), got shape {qd.shape}")
+    if qd.ndim != 3 or qd.shape[-1] != 2 or qd.shape[0] == 0:
+        raise ShapeError(f"qd: expected shape (N, 2) or (samples, N, 2) with samples >= 1, got shape {qd.shape}")
     return qd
 
 

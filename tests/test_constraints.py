@@ -393,6 +393,7 @@ def test_eq25_terminal_gradient_over_samples_is_the_gradient_of_each_sample(E):
         (lambda: pair_gamma_terms([[np.nan, 0.0]], 0.9), NonFiniteError, ["qd: expected finite"]),
         (lambda: pair_gamma_terms(np.zeros((2, 2, 3)), 0.9), ShapeError, ["qd: expected shape (N, 2) or (samples, N, 2)", "(2, 2, 3)"]),
         (lambda: pair_gamma_terms(np.zeros((1, 2, 2, 2)), 0.9), ShapeError, ["qd: expected shape (N, 2) or (samples, N, 2)", "(1, 2, 2, 2)"]),
+        (lambda: gamma_bound(np.zeros((0, 3, 2)), None, 0.9, 0.75), ShapeError, ["with samples >= 1", "(0, 3, 2)"]),
         (lambda: pair_gamma_terms(_QD, -0.9), ParameterError, ["Rc1: expected > 0 [m]", "-0.9"]),
         (lambda: obstacle_gamma_terms(_QD, [[1.0, 1.0]], 0.0), ParameterError, ["Rc2: expected > 0 [m]", "0.0"]),
         (lambda: gamma_bound(_QD, [[1.0, 1.0]], 0.9, 0.75, mask=np.ones((2, 1), bool)), ShapeError,
