@@ -26,6 +26,7 @@ import pytest
 
 from reference.exceptions import ParameterError, SolverError
 from reference.mpc import sqp
+from reference.mpc import qp as qp_mod
 from reference.mpc.controller import _BestFeasible
 from test_mpc_controller_mutants import _pair
 from test_sqp import _problem, _run, _settings
@@ -87,9 +88,10 @@ def test_a_piqp_status_other_than_solved_or_infeasible_is_a_solver_error_naming_
         def solve(self):
             return "max iter reached"
 
-    fake.DenseSolver = Solver
-    with pytest.raises(SolverError, match=r"^QP \(PIQP\): expected status solved, got max iter reached$"):
-        sqp._ADAPTERS["piqp"](fake)(*_qp_args(), None)
+    fake.DenseSolver = fake.SparseSolver = Solver
+    for solve in (qp_mod._ADAPTERS["piqp"](fake), qp_mod._piqp_adapter(fake, sparse=True)):
+        with pytest.raises(SolverError, match=r"^QP \(PIQP\): expected status solved, got max iter reached$"):
+            solve(*_qp_args(), None)
 
 
 def test_daqp_warm_started_at_its_working_set_only_checks_it():
@@ -206,6 +208,29 @@ def test_a_large_elastic_qp_goes_to_sparse_piqp_and_has_the_dense_solvers_optimu
     assert objective(d) == pytest.approx(objective(d_dense), rel=1e-7)
     assert np.all(c + A @ d[:P] + d[P:] >= -1e-7) and np.all(d[P:] >= -1e-9)
     assert np.all(np.abs(d[:P]) <= 0.5 + 1e-9)
+
+
+@pytest.mark.parametrize("P, sparse_expected", [(250, True), (249, False)])
+def test_a_qp_of_many_gains_goes_to_sparse_piqp_and_has_the_dense_solvers_optimum(P, sparse_expected):
+    """A consistent QP of at least ``SPARSE_QP_MIN`` = 250 gains is solved by PIQP's sparse solver, one of 249 by
+    the tick's QP solver (DAQP); the step reaches the optimum DAQP finds (the same objective, the rows and the box
+    held)."""
+    assert sqp.SPARSE_QP_MIN == 250
+    rng = np.random.default_rng(6)
+    B = np.diag(rng.uniform(1.0, 2.0, P))
+    g, A = rng.normal(size=P), rng.normal(size=(30, P)) * (rng.uniform(size=(30, P)) < 0.05)
+    c = rng.uniform(-0.2, 0.1, 30)
+    run = _bare_run("daqp")
+    run.ub, run.radius = 10.0, 1.0
+    calls = []
+    sparse_solve = run.state.solve_sparse
+    run.state.solve_sparse = lambda *a: calls.append(1) or sparse_solve(*a)
+    d = run.qp(np.zeros(P), g, B, c, A, None)[0]
+    assert bool(calls) == sparse_expected and run.elastic == 0
+    run.state.solve_sparse = None
+    d_dense = run.qp(np.zeros(P), g, B, c, A, None)[0]
+    assert 0.5 * d @ B @ d + g @ d == pytest.approx(0.5 * d_dense @ B @ d_dense + g @ d_dense, rel=1e-7)
+    assert np.all(c + A @ d >= -1e-7) and np.all(np.abs(d) <= 1.0 + 1e-9)
 
 
 def test_an_elastic_qp_reported_infeasible_is_a_solver_error_saying_so():

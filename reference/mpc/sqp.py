@@ -40,23 +40,17 @@ Axehill, IEEE TAC 67(8), 2022 (DAQP).
 
 from __future__ import annotations
 
-import importlib
 import time
 
 import numpy as np
 from scipy import sparse
 
-from ..exceptions import ParameterError, SolverError
+from ..exceptions import SolverError
 from .predictor import coupling_blocks
+from .qp import _INF, QP_SOLVERS, _working_set, load_qp_solver, load_sparse_solver  # noqa: F401 (re-exported)
 
 __all__ = ["QP_SOLVERS", "SQPState", "minimize_sqp", "gauss_newton", "coupling_blocks", "load_qp_solver"]
 
-#: QP solvers :func:`minimize_sqp` can call, by ``[mpc] sqp_qp`` name, with the package that provides each
-#: (DAQP, a dual active-set method for embedded MPC, and PIQP, a proximal interior-point method; ProxSuite, OSQP
-#: and Clarabel were measured too, ``benchmarks/sqp_compare.py``).
-QP_SOLVERS = {"daqp": "daqp", "piqp": "piqp"}
-
-_INF = 1e30  # "no bound" for the QP solvers that take finite numbers only (DAQP's DAQP_INF)
 _NU_FACTOR = 2.0  # merit weight: at least this times the largest multiplier (exact l1 penalty: nu > ||y||_inf)
 _COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per robot over the horizon [m^2]
 
@@ -70,94 +64,15 @@ _ACCEPT, _POOR, _GOOD, _SHRINK = 1e-4, 0.25, 0.75, 0.25
 _SLACK_REG = 1e-4
 
 
-def load_qp_solver(name):
-    """The QP solver ``name`` of :data:`QP_SOLVERS` (the SQP of Eqs. (21)-(25) needs one; Section 3).
-
-    Parameters
-    ----------
-    name : str
-        ``"daqp"`` or ``"piqp"``.
-
-    Returns
-    -------
-    callable
-        ``solve(B, g, A, lo_A, lo, hi, active) -> (d, y, active, iterations)`` or ``None`` when infeasible.
-
-    Raises
-    ------
-    ParameterError
-        Unknown name.
-    ImportError
-        The package is not installed (one line naming it).
-    """
-    if name not in QP_SOLVERS:
-        raise ParameterError(f"mpc.sqp_qp: expected one of {', '.join(map(repr, QP_SOLVERS))}, got {name!r}")
-    try:
-        module = importlib.import_module(QP_SOLVERS[name])
-    except ImportError as exc:
-        raise ImportError(f"[mpc] solver = 'sqp' with sqp_qp = {name!r} needs the {QP_SOLVERS[name]!r} package "
-                          f"({exc}): pip install {QP_SOLVERS[name]}") from None
-    return _ADAPTERS[name](module)
-
-
-# ----------------------------------------------------------------------------- QP adapters
-# Each solves  min 0.5 d'Bd + g'd  s.t.  A d >= lo_A,  lo <= d <= hi  and returns the step, the multipliers y >= 0
-# of the rows of A, the working set it ended with (int8 over the variables' bounds then the rows: -1 at the lower
-# bound, +1 at the upper, 0 free), and its iteration count; None when it reports the QP infeasible.  `active` (the
-# same int8 layout, or None) is the warm start where the solver takes one (DAQP).
-
-
-def _working_set(lower, upper, tol=0.0):
-    """int8 working set from the multipliers of the lower and upper sides (``> tol`` counts as active)."""
-    return (np.asarray(upper) > tol).astype(np.int8) - (np.asarray(lower) > tol).astype(np.int8)
-
-
-def _daqp_adapter(daqp):
-    def solve(B, g, A, lo_A, lo, hi, active):
-        P, m = len(g), len(lo_A)
-        sense = np.zeros(P + m, dtype=np.int32)
-        if active is not None:
-            sense[active > 0] = 1  # DAQP: active (1), at the lower bound (2)
-            sense[active < 0] = 3
-        d, _, flag, inf = daqp.solve(B, g, A, np.r_[hi, np.full(m, _INF)], np.r_[lo, lo_A], sense)
-        if flag == -1:  # infeasible
-            return None
-        if flag < 0:
-            raise SolverError(f"QP (DAQP): expected exit flag 1, got {flag}")
-        lam = inf["lam"]
-        return d, np.maximum(-lam[P:], 0.0), _working_set(-lam, lam), int(inf["iterations"])
-
-    return solve
-
-
-def _piqp_adapter(piqp, sparse=False):
-    """PIQP's dense solver, or with ``sparse`` its sparse one (``B`` and ``A`` then scipy.sparse CSC matrices)."""
-    def solve(B, g, A, lo_A, lo, hi, active):
-        s = piqp.SparseSolver() if sparse else piqp.DenseSolver()
-        s.settings.verbose = False
-        if sparse:
-            s.setup(B, g, None, None, -A, None, -lo_A, lo, hi)
-        else:
-            s.setup(np.asfortranarray(B), g, None, None, np.asfortranarray(-A), None, -lo_A, lo, hi)
-        st = s.solve()
-        if st == piqp.PIQP_PRIMAL_INFEASIBLE:
-            return None
-        if st != piqp.PIQP_SOLVED:
-            raise SolverError(f"QP (PIQP): expected status solved, got {st}")
-        r = s.result
-        y = np.maximum(np.asarray(r.z_u), 0.0)
-        act = np.r_[_working_set(r.z_bl, r.z_bu, 1e-9), -(y > 1e-9).astype(np.int8)]
-        return np.asarray(r.x), y, act, int(r.info.iter)
-
-    return solve
-
-
-_ADAPTERS = {"daqp": _daqp_adapter, "piqp": _piqp_adapter}
 
 #: An l1-elastic QP of at least this size (``P + 2m``: gains, slacks, rows) goes to PIQP's sparse solver: its slack
 #: block is diagonal, which a dense solver factorizes in full (N = 50: 2.5 s in DAQP, 15-22 ms in sparse PIQP; the
 #: paper scenario's, at most 55, stay in DAQP: 0.1-0.2 ms against 0.6-0.8 ms; benchmarks/README.md, 2026-12-24).
 ELASTIC_SPARSE_MIN = 150
+#: A QP of at least this many gains goes to PIQP's sparse solver too: there the coupling groups (Eq. (14)) leave B
+#: and the rows' Jacobian about 4 % dense (N = 50 range graph, P = 256-390: DAQP median 10.9 ms, sparse PIQP 3.5 ms;
+#: N = 20, P = 104-170, 9 % dense: DAQP 0.80 ms, PIQP 1.19 ms; benchmarks/README.md, 2026-12-24).
+SPARSE_QP_MIN = 250
 
 
 # ----------------------------------------------------------------------------- the SQP
@@ -201,17 +116,14 @@ class SQPState:
     Attributes
     ----------
     solve_sparse : callable or None
-        PIQP's sparse solver, for the elastic QPs of at least :data:`ELASTIC_SPARSE_MIN` (None without PIQP: they
-        stay with ``qp``).
+        PIQP's sparse solver, for the QPs of at least :data:`SPARSE_QP_MIN` gains and the elastic QPs of at least
+        :data:`ELASTIC_SPARSE_MIN` (None without PIQP: they stay with ``qp``).
     """
 
     def __init__(self, qp="daqp", warm=True):
         self.qp = qp
         self.solve_qp = load_qp_solver(qp)
-        try:  # the sparse solver of the large elastic QPs (ELASTIC_SPARSE_MIN), where PIQP is installed
-            self.solve_sparse = _piqp_adapter(importlib.import_module("piqp"), sparse=True)
-        except ImportError:
-            self.solve_sparse = None
+        self.solve_sparse = load_sparse_solver()  # the large QPs' (SPARSE_QP_MIN, ELASTIC_SPARSE_MIN), or None
         self.warm = bool(warm)
         self.next_active = frozenset()  # keys, in the next tick's labels
         self._blocks = {}  # (N, parameters) -> coupling_blocks (the controller reuses its predictors likewise)
@@ -336,7 +248,7 @@ class _Run:
         if k is not None and k[0] is x and k[1] is c and k[2] is A and self.radius <= k[3]:
             self.known, res = self.known + 1, None
         else:
-            res = self.state.solve_qp(B, g, A, -c, lo, hi, active)
+            res = self._solve(B, g, A, -c, lo, hi, active)
             if res is None and not correction:
                 self.inconsistent = (x, c, A, self.radius)
         if res is None:
@@ -345,6 +257,12 @@ class _Run:
         self.qp_iter += it
         d = d[:P]
         return d, y[:m], np.r_[act[:P], act[len(act) - m:]].astype(np.int8), _violation1(c + A @ d)
+
+    def _solve(self, B, g, A, lo_A, lo, hi, active):
+        """The tick's QP solver, or PIQP's sparse one for a QP of at least :data:`SPARSE_QP_MIN` gains."""
+        if self.state.solve_sparse is not None and len(g) >= SPARSE_QP_MIN:
+            return self.state.solve_sparse(sparse.csc_matrix(B), g, sparse.csc_matrix(A), lo_A, lo, hi, None)
+        return self.state.solve_qp(B, g, A, lo_A, lo, hi, active)
 
     def _elastic(self, g, B, c, A, lo, hi):
         """``min 0.5 d'Bd + g'd + nu_e sum(s)``, ``c + A d + s >= 0``, ``s >= 0`` (Fletcher's Sl1QP subproblem)."""
