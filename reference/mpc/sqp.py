@@ -23,8 +23,9 @@ that entry is smaller (Levenberg-Marquardt), the QP
 in the selected rows ``c`` of Eqs. (23)-(25) (:meth:`MPCProblem.constraints`), the gain bounds
 ``|theta| <= gain_bound`` and a box trust region, with a maintained QP solver (:data:`QP_SOLVERS`), warm-started
 with the working set of the previous QP or, on a tick's first QP, with the rows active at the previous tick's answer one
-tick later (:class:`SQPState`). An inconsistent linearization is replaced by its l1-elastic form (Fletcher's
-Sl1QP). A step is taken when the l1 merit ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's
+tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
+(:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
+replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's
 prediction (after one second-order correction of the rows when they came out worse than linearized); the radius
 follows the ratio of the two. The iteration stops at a KKT point of the selected problem (the QP's step or its
 predicted decrease below ``sqp_tol``, the rows holding), also right after a step the model predicted well, or
