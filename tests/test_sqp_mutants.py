@@ -76,22 +76,33 @@ def test_qp_adapters_report_an_infeasible_qp_as_none(name):
 
 
 def test_a_piqp_status_other_than_solved_or_infeasible_is_a_solver_error_naming_it():
-    """PIQP answering e.g. "max iterations reached" is a SolverError whose one line gives the status found."""
+    """PIQP answering e.g. "max iterations reached" is a SolverError whose one line gives the status found; the
+    ``sqp_qp = "piqp"`` adapter sets up PIQP's dense solver (Fortran-ordered arrays), the sparse adapter
+    (``qp.load_sparse_solver``) its sparse one (the matrices as given), each silenced."""
     fake = SimpleNamespace(PIQP_SOLVED="solved", PIQP_PRIMAL_INFEASIBLE="primal infeasible")
+    made = []
 
-    class Solver:
-        settings = SimpleNamespace(verbose=True)
+    def solver(kind):
+        class Solver:
+            def __init__(self):
+                self.settings = SimpleNamespace(verbose=True)
+                made.append((kind, self))
 
-        def setup(self, *args):
-            pass
+            def setup(self, *args):
+                self.args = args
 
-        def solve(self):
-            return "max iter reached"
+            def solve(self):
+                return "max iter reached"
 
-    fake.DenseSolver = fake.SparseSolver = Solver
-    for solve in (qp_mod._ADAPTERS["piqp"](fake), qp_mod._piqp_adapter(fake, sparse=True)):
+        return Solver
+
+    fake.DenseSolver, fake.SparseSolver = solver("dense"), solver("sparse")
+    for solve, kind in ((qp_mod._ADAPTERS["piqp"](fake), "dense"), (qp_mod._piqp_adapter(fake, sparse=True), "sparse")):
         with pytest.raises(SolverError, match=r"^QP \(PIQP\): expected status solved, got max iter reached$"):
             solve(*_qp_args(), None)
+        assert made[-1][0] == kind and made[-1][1].settings.verbose is False
+        B = made[-1][1].args[0]
+        assert B.flags.f_contiguous if kind == "dense" else B is _QP["B"]
 
 
 def test_daqp_warm_started_at_its_working_set_only_checks_it():
