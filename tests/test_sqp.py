@@ -269,3 +269,18 @@ def test_formation_loops_quick_mode_runs_both_solvers_and_parses_its_cases(capsy
     assert formation_loops.parse_case("4:knn:2") == (4, {"kind": "knn", "k": 2})
     with pytest.raises(SystemExit, match=r"^--cases: expected N, N:range:R or N:knn:K, got '4:ring'$"):
         formation_loops.parse_case("4:ring")
+
+
+def test_qp_sparse_quick_mode_captures_the_loops_qps_and_both_solvers_agree_on_them(capsys):
+    """``python -m benchmarks.qp_sparse --quick``: the regular QPs of a 1-s N = 10 loop, each solved again by DAQP
+    and by PIQP's sparse solver, which reach the same objective (an oracle for the sparse path of the SQP); the
+    capture leaves ``_Run._elastic`` as it found it."""
+    from benchmarks import qp_sparse
+
+    elastic = sqp._Run._elastic
+    out = qp_sparse._cli(["--quick"])
+    assert sqp._Run._elastic is elastic
+    reg = out["10"]["regular"]
+    assert len(reg) >= 20 and np.all(reg[:, 0] > 0) and np.all(reg[:, 4:6] > 0)
+    assert reg[:, 6].max() <= 1e-6  # |objective(DAQP) - objective(sparse PIQP)|
+    assert "10           regular" in capsys.readouterr().out
