@@ -1,14 +1,16 @@
-"""The SQP's QPs in DAQP (dense) and in PIQP's sparse solver, captured from the formations' closed loops.
+"""The SQP's QPs in DAQP (dense) and in PIQP's sparse solver, captured from the closed loops (``sqp.SPARSE_QP_MIN``).
 
-``python -m benchmarks.qp_sparse [--cases 20,50:range:3] [--every 10] [--duration 9] [--quick]``
+``python -m benchmarks.qp_sparse [--cases paper,20,50:range:3] [--every 10] [--duration S] [--quick]``
 
-Each case is a closed loop of :mod:`benchmarks.formation_loops` with the SQP; every ``every``-th QP the SQP poses
-(``SQPState.solve_qp`` for the regular QPs, ``_Run._elastic`` for the l1-elastic ones, both as the loop poses them,
-with the loop's warm start) is kept and solved again by DAQP and by sparse PIQP (cold; the CSC conversion counted).
-The table gives the sizes, the density of ``B`` and of the rows' Jacobian, the median and largest time of each
-solver, and the largest objective difference.  The thresholds ``sqp.SPARSE_QP_MIN`` and ``sqp.ELASTIC_SPARSE_MIN``
-come from these numbers (``benchmarks/README.md``).  While capturing, every QP is solved by DAQP (the thresholds
-are lifted), so the loop is the dense one.  One BLAS thread.
+Each case is the closed loop of the paper scenario (``paper``) or of a formation of
+:mod:`benchmarks.formation_loops`, with the SQP as it runs (the thresholds in force).  Every ``every``-th QP of
+each kind the SQP poses is kept: the regular QPs as ``_Run._solve`` receives them, with the loop's warm start, and
+the l1-elastic ones as ``_Run._elastic`` receives them.  Each is solved again by DAQP (the regular ones warm-started
+as in the loop, the elastic ones cold) and by sparse PIQP (cold; the CSC conversion counted), one BLAS thread.  The
+lines give the sizes (the linearization's gains and rows; an elastic QP adds a slack per row), the density of ``B`` and of the
+rows' Jacobian, the median and largest time of each solver, and the largest difference of their steps in the
+scaled gains (inf where one reports the QP infeasible and the other does not); ``sparse failed`` counts the QPs sparse PIQP ended at
+another status (the SQP then solves them with DAQP).
 """
 
 from __future__ import annotations
@@ -23,19 +25,26 @@ from threadpoolctl import threadpool_limits
 from reference.assemble import run_scenario
 from reference.mpc import MPCController, sqp
 from reference.mpc.qp import load_qp_solver, load_sparse_solver
-from reference.scenario import scenario_from_dict
+from reference.exceptions import SolverError
+from reference.scenario import load_scenario, scenario_from_dict
 
 from validation.formation import formation_dict
 from .formation_loops import parse_case
+from .mpc_timing import PAPER
 
 
-def capture(n, graph, every, duration):
-    """The regular and elastic QPs (every ``every``-th of each) of the SQP's closed loop of the formation of ``n``."""
-    d = formation_dict(n, n)
-    d["duration"] = float(duration)
-    if graph != "complete":
-        d.setdefault("network", {})["graph"] = graph
-    sc = scenario_from_dict(d, source=f"formation N={n} seed={n}")
+def capture(case, every, duration):
+    """The regular and elastic QPs (every ``every``-th of each) the SQP poses in the closed loop of ``case`` (a
+    formation, :func:`benchmarks.formation_loops.parse_case`, or ``"paper"``: the paper scenario)."""
+    if case == "paper":
+        sc = load_scenario(PAPER)
+        seed = 1
+    else:
+        n, graph = parse_case(case)
+        d = formation_dict(n, n)
+        if graph != "complete":
+            d.setdefault("network", {})["graph"] = graph
+        sc, seed = scenario_from_dict(d, source=f"formation N={n} seed={n}"), n
     ctrl = MPCController.from_scenario(sc, setting="corrected", solver="sqp")
     kept, seen = {"regular": [], "elastic": []}, {"regular": 0, "elastic": 0}
 
@@ -44,43 +53,27 @@ def capture(n, graph, every, duration):
         if seen[kind] % every == 0:
             kept[kind].append(tuple(None if a is None else np.array(a, copy=True) for a in args))
 
-    reset, elastic = ctrl.reset, sqp._Run._elastic
-    kind_of = ["regular"]  # "elastic" while _elastic runs (its dense solve is not a regular QP)
+    solve, elastic = sqp._Run._solve, sqp._Run._elastic
 
-    def reset_and_wrap(context):
-        reset(context)
-        state = ctrl._sqp_state
-        dense = state.solve_qp
-        state.solve_sparse = None  # capture the dense loop
-
-        def solve(B, g, A, lo_A, lo, hi, active):
-            if kind_of[0] == "regular":  # not the dense solve inside _elastic
-                keep("regular", (B, g, A, lo_A, lo, hi, active))
-            return dense(B, g, A, lo_A, lo, hi, active)
-
-        state.solve_qp = solve
+    def solve_kept(run, B, g, A, lo_A, lo, hi, active):
+        keep("regular", (B, g, A, lo_A, lo, hi, active))
+        return solve(run, B, g, A, lo_A, lo, hi, active)
 
     def elastic_kept(run, g, B, c, A, lo, hi):
-        m = len(c)
-        keep("elastic", (B, g, c, A, lo, hi, np.full(m, max(run.nu, run.st.sqp_elastic))))
-        kind_of[0] = "elastic"
-        try:
-            return elastic(run, g, B, c, A, lo, hi)
-        finally:
-            kind_of[0] = "regular"
+        keep("elastic", (B, g, c, A, lo, hi, np.full(len(c), max(run.nu, run.st.sqp_elastic))))
+        return elastic(run, g, B, c, A, lo, hi)
 
-    ctrl.reset = reset_and_wrap
-    sqp._Run._elastic = elastic_kept  # restored below
+    sqp._Run._solve, sqp._Run._elastic = solve_kept, elastic_kept  # restored below
     try:
         with threadpool_limits(limits=1, user_api="blas"):
-            run_scenario(sc, ctrl, seed=n)
+            run_scenario(sc, ctrl, seed=seed, duration=duration)
     finally:
-        sqp._Run._elastic = elastic
+        sqp._Run._solve, sqp._Run._elastic = solve, elastic
     return kept
 
 
 def _elastic_form(B, g, c, A, lo, hi, nu):
-    """The dense and the sparse arguments of the l1-elastic QP of ``sqp._Run._elastic``."""
+    """The arguments of the l1-elastic QP of ``sqp._Run._elastic``, in its dense form."""
     P, m = len(g), len(c)
     Be = np.zeros((P + m, P + m))
     Be[:P, :P] = B
@@ -88,11 +81,20 @@ def _elastic_form(B, g, c, A, lo, hi, nu):
     ge = np.r_[g, nu]
     Ae = np.hstack([A, np.eye(m)])
     bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, sqp._INF)])
-    return (Be, ge, Ae, -c, *bounds), ge
+    return (Be, ge, Ae, -c, *bounds)
+
+
+def _sparse_or_none(piqp, args):
+    """Sparse PIQP on the dense ``args``; ``"failed"`` where it ends with another status (the SQP then asks DAQP)."""
+    try:
+        return piqp(sparse.csc_matrix(args[0]), args[1], sparse.csc_matrix(args[2]), *args[3:], None)
+    except SolverError:
+        return "failed"
 
 
 def compare(kept):
-    """Per kind: sizes, densities, DAQP and sparse PIQP times [ms] and the largest objective difference."""
+    """Per kind, one row per QP: gains, rows, densities of B and A, DAQP and sparse PIQP times [ms], the largest
+    step difference, and whether sparse PIQP failed."""
     daqp, piqp = load_qp_solver("daqp"), load_sparse_solver()
     if piqp is None:
         raise SystemExit("benchmarks.qp_sparse needs PIQP: pip install piqp (the sqp extra)")
@@ -102,34 +104,32 @@ def compare(kept):
         for q in qps:
             if kind == "regular":
                 B, g, A, lo_A, lo, hi, active = q
-                dense_args, cost_g = (B, g, A, lo_A, lo, hi), g
+                dense_args = (B, g, A, lo_A, lo, hi)
             else:
                 B, g, c, A, lo, hi, nu = q
-                dense_args, cost_g = _elastic_form(B, g, c, A, lo, hi, nu)
+                dense_args = _elastic_form(B, g, c, A, lo, hi, nu)
                 active = None
-            t0 = time.perf_counter()
-            r_dense = daqp(*dense_args, active)
-            t1 = time.perf_counter()
-            r_sparse = piqp(sparse.csc_matrix(dense_args[0]), dense_args[1], sparse.csc_matrix(dense_args[2]),
-                            *dense_args[3:], None)
-            t2 = time.perf_counter()
-            Bq = dense_args[0]
-            gap = 0.0
-            if r_dense is not None and r_sparse is not None:
-                f = [0.5 * r[0] @ Bq @ r[0] + cost_g @ r[0] for r in (r_dense, r_sparse)]
-                gap = abs(f[0] - f[1])
+            with threadpool_limits(limits=1, user_api="blas"):
+                t0 = time.perf_counter()
+                r_dense = daqp(*dense_args, active)
+                t1 = time.perf_counter()
+                r_sparse = _sparse_or_none(piqp, dense_args)
+                t2 = time.perf_counter()
+            failed = isinstance(r_sparse, str)
+            gap = 0.0 if failed or (r_dense is None) == (r_sparse is None) else np.inf  # one infeasible, not both
+            if not failed and r_dense is not None and r_sparse is not None:
+                gap = float(np.abs(r_dense[0][: len(g)] - r_sparse[0][: len(g)]).max(initial=0.0))
             rows.append((len(g), len(dense_args[3]), np.count_nonzero(B) / B.size, np.count_nonzero(A) / max(A.size, 1),
-                         1e3 * (t1 - t0), 1e3 * (t2 - t1), gap))
-        out[kind] = np.array(rows, float).reshape(-1, 7)
+                         1e3 * (t1 - t0), 1e3 * (t2 - t1), gap, failed))
+        out[kind] = np.array(rows, float).reshape(-1, 8)
     return out
 
 
-def main(cases=("20", "50:range:3"), every=10, duration=9.0):
+def main(cases=("paper", "20", "50:range:3"), every=10, duration=None):
     """Capture each case's QPs and print one line per case and kind."""
     results = {}
     for case in cases:
-        n, graph = parse_case(case)
-        results[case] = compare(capture(n, graph, every, duration))
+        results[case] = compare(capture(case, every, duration))
         for kind, a in results[case].items():
             if not len(a):
                 print(f"{case:<12} {kind:<8} no QP captured")
@@ -137,15 +137,16 @@ def main(cases=("20", "50:range:3"), every=10, duration=9.0):
             print(f"{case:<12} {kind:<8} {len(a):4d} QPs  gains median {np.median(a[:, 0]):5.0f}  rows median "
                   f"{np.median(a[:, 1]):5.0f}  density B {np.median(a[:, 2]):.3f} A {np.median(a[:, 3]):.3f}  DAQP "
                   f"median/max {np.median(a[:, 4]):8.2f}/{a[:, 4].max():8.2f} ms  sparse PIQP {np.median(a[:, 5]):6.2f}/"
-                  f"{a[:, 5].max():6.2f} ms  objective difference max {a[:, 6].max():.1e}", flush=True)
+                  f"{a[:, 5].max():6.2f} ms  step difference max {a[:, 6].max():.1e}  sparse failed "
+                  f"{int(a[:, 7].sum())}", flush=True)
     return results
 
 
 def _cli(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", default="20,50:range:3", help="comma-separated: N, N:range:R or N:knn:K")
+    ap.add_argument("--cases", default="paper,20,50:range:3", help="comma-separated: paper, N, N:range:R or N:knn:K")
     ap.add_argument("--every", type=int, default=10, help="keep every k-th QP of each kind")
-    ap.add_argument("--duration", type=float, default=9.0, help="simulated seconds of each loop")
+    ap.add_argument("--duration", type=float, default=None, help="simulated seconds of each loop (default: the scenario's)")
     ap.add_argument("--quick", action="store_true", help="N = 10, 1 s, every QP (smoke test)")
     a = ap.parse_args(argv)
     if a.quick:

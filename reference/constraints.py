@@ -479,10 +479,14 @@ def gamma_bound(qd, obstacles, Rc1, Rc2, mask=None):
 
 
 def gamma_per_sample(qd, obstacles, Rc1, Rc2, mask=None):
-    """Eq. (28) at each sample (arguments as for :func:`gamma_bound`, its minimum over the samples): the minimum
-    over the pairs (Eq. (26)) and the robot-obstacle combinations (Eq. (27)) that ``mask`` keeps [m], shape
-    (samples,), ``+inf`` where no term counts.  A moving horizon takes the minimum of a slice of it: the same value
-    as :func:`gamma_bound` on the window, since a minimum is exact.
+    """Eq. (28) at each sample: the minimum over the pairs (Eq. (26)) and the robot-obstacle combinations (Eq. (27))
+    that ``mask`` keeps [m], shape (samples,), ``+inf`` where no term counts; :func:`gamma_bound` is its minimum over
+    the samples, so a moving horizon may take the minimum of a slice of it (a minimum is exact).
+
+    Parameters
+    ----------
+    qd, obstacles, Rc1, Rc2, mask
+        As for :func:`gamma_bound`.
     """
     og = obstacle_gamma_terms(qd, obstacles, Rc2)
     if mask is not None:

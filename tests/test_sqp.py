@@ -273,8 +273,9 @@ def test_formation_loops_quick_mode_runs_both_solvers_and_parses_its_cases(capsy
 
 def test_qp_sparse_quick_mode_captures_the_loops_qps_and_both_solvers_agree_on_them(capsys):
     """``python -m benchmarks.qp_sparse --quick``: the regular QPs of a 1-s N = 10 loop, each solved again by DAQP
-    and by PIQP's sparse solver, which reach the same objective (an oracle for the sparse path of the SQP); the
+    and by PIQP's sparse solver, which take the same step (an oracle for the sparse path of the SQP); the
     capture leaves ``_Run._elastic`` as it found it."""
+    pytest.importorskip("piqp")
     from benchmarks import qp_sparse
 
     elastic = sqp._Run._elastic
@@ -282,5 +283,5 @@ def test_qp_sparse_quick_mode_captures_the_loops_qps_and_both_solvers_agree_on_t
     assert sqp._Run._elastic is elastic
     reg = out["10"]["regular"]
     assert len(reg) >= 20 and np.all(reg[:, 0] > 0) and np.all(reg[:, 4:6] > 0)
-    assert reg[:, 6].max() <= 1e-6  # |objective(DAQP) - objective(sparse PIQP)|
+    assert reg[:, 6].max() <= 1e-6 and not reg[:, 7].any()  # the steps agree (scaled gains), no sparse failure
     assert "10           regular" in capsys.readouterr().out

@@ -36,6 +36,8 @@ pytest.importorskip("daqp")
 # the PIQP cases are skipped, not failed, without piqp (an optional extra)
 SOLVERS = ["daqp", "piqp" if importlib.util.find_spec("piqp") else
            pytest.param("piqp", marks=pytest.mark.skip(reason="piqp is not installed"))]
+# the sparse path of the large QPs needs piqp too (without it they stay on the dense solver)
+needs_piqp = pytest.mark.skipif(importlib.util.find_spec("piqp") is None, reason="piqp is not installed")
 
 
 # ----------------------------------------------------------------------------- the QP adapters
@@ -188,6 +190,7 @@ def test_an_inconsistent_qp_takes_the_step_of_its_l1_elastic_form(name):
         assert run.elastic == count
 
 
+@needs_piqp
 @pytest.mark.parametrize("m, sparse_expected", [(45, True), (44, False)])
 def test_a_large_elastic_qp_goes_to_sparse_piqp_and_has_the_dense_solvers_optimum(m, sparse_expected):
     """An elastic QP of ``P + 2m >= ELASTIC_SPARSE_MIN`` (60 + 90 = 150) is solved by PIQP's sparse solver, a
@@ -221,6 +224,7 @@ def test_a_large_elastic_qp_goes_to_sparse_piqp_and_has_the_dense_solvers_optimu
     assert np.all(np.abs(d[:P]) <= 0.5 + 1e-9)
 
 
+@needs_piqp
 @pytest.mark.parametrize("P, sparse_expected", [(250, True), (249, False)])
 def test_a_qp_of_many_gains_goes_to_sparse_piqp_and_has_the_dense_solvers_optimum(P, sparse_expected):
     """A consistent QP of at least ``SPARSE_QP_MIN`` = 250 gains is solved by PIQP's sparse solver, one of 249 by
@@ -242,6 +246,28 @@ def test_a_qp_of_many_gains_goes_to_sparse_piqp_and_has_the_dense_solvers_optimu
     d_dense = run.qp(np.zeros(P), g, B, c, A, None)[0]
     assert 0.5 * d @ B @ d + g @ d == pytest.approx(0.5 * d_dense @ B @ d_dense + g @ d_dense, rel=1e-7)
     assert np.all(c + A @ d >= -1e-7) and np.all(np.abs(d) <= 1.0 + 1e-9)
+
+
+def test_a_qp_the_sparse_solver_fails_on_is_solved_by_the_ticks_solver_and_counted():
+    """Where PIQP's sparse solver ends with a status other than solved or infeasible (a SolverError), the QP of many
+    gains and the large elastic QP are solved again by the tick's solver (DAQP): its answer is returned, and each
+    failure counted in ``sparse_failed`` (the info key of the same name)."""
+    run = _bare_run("daqp")
+
+    def failing(*args):
+        raise SolverError("QP (PIQP): expected status solved, got max iter reached")
+
+    run.state.solve_sparse = failing
+    P = sqp.SPARSE_QP_MIN
+    B, g = np.eye(P), -np.ones(P)
+    A, c = np.ones((1, P)), np.array([-1.0])
+    run.ub, run.radius = 10.0, 1.0
+    d = run.qp(np.zeros(P), g, B, c, A, None)[0]
+    np.testing.assert_allclose(d, 1.0, atol=_QP_TOL)  # the free minimum d = 1 meets the row
+    assert run.sparse_failed == 1 and run.elastic == 0
+    d, y, _, _ = run._elastic(g[:60], np.eye(60), np.full(45, -1.0), np.ones((45, 60)), np.full(60, -1.0),
+                              np.full(60, 1.0))
+    assert run.sparse_failed == 2 and len(d) == 60 + 45 and np.all(np.isfinite(d))
 
 
 def test_an_elastic_qp_reported_infeasible_is_a_solver_error_saying_so():
@@ -446,7 +472,7 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     if case != "small radius":  # its elastic QPs go to sparse PIQP (ELASTIC_SPARSE_MIN); the others' paths are DAQP's
         monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 10**9)
     status, x, info, rec, state = _recorded_tick(monkeypatch, prob, st, x0, info={"nit": 5})
-    assert (rec.sparse_calls > 0) == (case == "small radius")
+    assert (rec.sparse_calls > 0) == (case == "small radius" and state.solve_sparse is not None)
     assert status is None
     run = rec.solves[0]["run"]
     inconsistent = sum(call[1] is None for call in rec.solver_calls)
@@ -811,15 +837,19 @@ def test_a_state_without_warm_start_guesses_nothing_and_keeps_nothing():
         assert warm.next_active == frozenset() and warm.guess([("p", 4, 0)], 1).tolist() == [0, 0]
 
 
-@pytest.mark.xfail(strict=True, reason="the clipped start sits on the gain bound in every diagonal entry, and DAQP "
-                   "reports cycling (exit flag -2) on that degenerate QP: an open finding, tests/MUTATION.md")
+@pytest.mark.xfail(importlib.util.find_spec("piqp") is None, strict=True,
+                   reason="without PIQP every QP is DAQP's: the clipped start sits on the gain bound in every diagonal "
+                   "entry, and DAQP cycles on the degenerate elastic QPs (reported infeasible): tests/MUTATION.md")
 def test_a_warm_start_past_the_gain_bound_is_clipped_into_it_not_a_solver_error():
     """The hold start ``K_ii = 10 1/s`` with ``gain_bound = 2 1/s``: the SQP starts from the clipped point
-    (as SLSQP does with its bounds) and its answer keeps the bound; it is not refused as an infeasible QP."""
+    (as SLSQP does with its bounds) and its answer keeps the bound; it is not refused as an infeasible QP.  Its
+    elastic QPs (``P + 2m >= ELASTIC_SPARSE_MIN``) go to sparse PIQP, which ends at its iteration cap on some of
+    them; DAQP solves those (``sparse_failed``)."""
     prob, st = _problem(0), _settings(gain_bound=2.0)
     status, x, best, info = _run(prob, _hold(prob), st)
     assert status is None and "exception" not in info, info.get("exception")
     assert np.abs(prob.scale * x).max() <= 2.0 * (1 + 1e-12)
+    assert info["sparse_failed"] > 0 and info["elastic"] > info["sparse_failed"]
 
 
 def test_a_tick_whose_first_qp_fails_leaves_no_working_set_for_the_next():

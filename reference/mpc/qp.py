@@ -104,8 +104,8 @@ _ADAPTERS = {"daqp": _daqp_adapter, "piqp": _piqp_adapter}
 
 
 def load_sparse_solver():
-    """PIQP's sparse solver (the contract above, ``B`` and ``A`` as CSC matrices), or None when PIQP is not
-    installed: the SQP then keeps its large QPs on the dense solver it was given."""
+    """PIQP's sparse solver for the SQP's large QPs (Section 3, Remark 1; the contract above, ``B`` and ``A`` as CSC
+    matrices), or None when PIQP is not installed: the SQP then keeps them on the dense solver it was given."""
     try:
         return _piqp_adapter(importlib.import_module("piqp"), sparse=True)
     except ImportError:

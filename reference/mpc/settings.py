@@ -124,7 +124,7 @@ class MPCSettings:
 
     setting: str = "corrected"  # the preset (MPCOptions.setting), not declared as an override
     horizon: float = option(1.2, doc="prediction horizon Tp", unit="s", lo=0.0, lo_open=True)
-    block: float = option(0.3, doc="length of a gain block (at most 1e6; >= 1e8: one K over the horizon)", unit="s",
+    block: float = option(0.3, doc="length of a gain block (capped at 1e6; >= 1e8: one K over the horizon)", unit="s",
                           lo=0.0, lo_open=True)
     terminal: str = option("if-gamma-positive", doc="terminal constraint of Eq. (25): always, or only where gamma > 0",
                            choices=("hard", "if-gamma-positive"))

@@ -25,10 +25,11 @@ in the selected rows ``c`` of Eqs. (23)-(25) (:meth:`MPCProblem.constraints`), t
 with the working set of the previous QP or, on a tick's first QP, with the rows active at the previous tick's answer one
 tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
-replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's
-prediction (after one second-order correction of the rows when they came out worse than linearized); the radius
-follows the ratio of the two. The iteration stops at a KKT point of the selected problem (the QP's step or its
-predicted decrease below ``sqp_tol``, the rows holding), also right after a step the model predicted well, or
+replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit
+``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after one second-order
+correction of the rows when they came out worse than linearized); the radius follows the ratio of the two. The
+iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below ``sqp_tol``,
+the rows holding), also right after a step the model predicted well, or
 after ``sqp_maxiter`` QPs. Every accepted iterate is re-checked on the full constraint set (the selection is
 valid near the warm start only) and the selection extended where a left-out row is the most violated one; the
 best feasible point is kept, and an answer infeasible on the full set is solved again on the extended selection,
@@ -212,6 +213,7 @@ class _Run:
         # cost scaled to O(1) at the warm start, as for SLSQP (MPCController._minimize)
         self.jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
         self.evals = self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
+        self.sparse_failed = 0  # QPs PIQP's sparse solver failed on, solved again by the tick's solver
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
@@ -262,8 +264,18 @@ class _Run:
     def _solve(self, B, g, A, lo_A, lo, hi, active):
         """The tick's QP solver, or PIQP's sparse one for a QP of at least :data:`SPARSE_QP_MIN` gains."""
         if self.state.solve_sparse is not None and len(g) >= SPARSE_QP_MIN:
-            return self.state.solve_sparse(sparse.csc_matrix(B), g, sparse.csc_matrix(A), lo_A, lo, hi, None)
+            return self._sparse_first((sparse.csc_matrix(B), g, sparse.csc_matrix(A), lo_A, lo, hi, None),
+                                      lambda: self.state.solve_qp(B, g, A, lo_A, lo, hi, active))
         return self.state.solve_qp(B, g, A, lo_A, lo, hi, active)
+
+    def _sparse_first(self, args, dense):
+        """PIQP's sparse solver on ``args``; where it fails (a status other than solved or infeasible), ``dense()``,
+        the tick's solver on the same QP (counted in ``sparse_failed``)."""
+        try:
+            return self.state.solve_sparse(*args)
+        except SolverError:
+            self.sparse_failed += 1
+            return dense()
 
     def _elastic(self, g, B, c, A, lo, hi):
         """``min 0.5 d'Bd + g'd + nu_e sum(s)``, ``c + A d + s >= 0``, ``s >= 0`` (Fletcher's Sl1QP subproblem)."""
@@ -271,17 +283,21 @@ class _Run:
         self.elastic += 1
         ge = np.r_[g, np.full(m, max(self.nu, self.st.sqp_elastic))]
         bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, _INF)])
-        if self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN:
-            Bs = sparse.block_diag([sparse.csc_matrix(B), sparse.identity(m, format="csc") * _SLACK_REG], "csc")
-            As = sparse.hstack([sparse.csc_matrix(A), sparse.identity(m, format="csc")], "csc")
-            res = self.state.solve_sparse(Bs, ge, As, -c, *bounds, None)
-        else:
+
+        def dense():
             Be = np.zeros((P + m, P + m))
             Be[:P, :P] = B
             Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
             # warm start: the working set of the tick's last elastic QP on the same rows (nearly the same QP again)
             warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
-            res = self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, *bounds, warm)
+            return self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, *bounds, warm)
+
+        if self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN:
+            Bs = sparse.block_diag([sparse.csc_matrix(B), sparse.identity(m, format="csc") * _SLACK_REG], "csc")
+            As = sparse.hstack([sparse.csc_matrix(A), sparse.identity(m, format="csc")], "csc")
+            res = self._sparse_first((Bs, ge, As, -c, *bounds, None), dense)
+        else:
+            res = dense()
         if res is None:
             raise SolverError("QP: the l1-elastic subproblem was reported infeasible (it has a feasible point)")
         self.elastic_active, self.elastic_keys = res[2], self.keys
@@ -413,5 +429,6 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     state.remember(run.keys, run.active if run.iters else None)  # no QP solved: nothing to carry to the next tick
     info["nit"] = info.get("nit", 0) + run.iters
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
-                extended=run.extended, soc=run.soc, radius=run.radius, models=run.models)
+                extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
+                sparse_failed=run.sparse_failed)
     return status, run.x
