@@ -261,9 +261,9 @@ def test_a_qp_the_sparse_solver_fails_on_is_solved_by_the_ticks_solver_and_count
     P = sqp.SPARSE_QP_MIN
     B, g = np.eye(P), -np.ones(P)
     A, c = np.ones((1, P)), np.array([-1.0])
-    run.ub, run.radius = 10.0, 1.0
+    run.ub, run.radius = 10.0, 2.0
     d = run.qp(np.zeros(P), g, B, c, A, None)[0]
-    np.testing.assert_allclose(d, 1.0, atol=_QP_TOL)  # the free minimum d = 1 meets the row
+    np.testing.assert_allclose(d, 1.0, atol=_QP_TOL)  # the free minimum d = 1, inside the box and the row
     assert run.sparse_failed == 1 and run.elastic == 0
     d, y, _, _ = run._elastic(g[:60], np.eye(60), np.full(45, -1.0), np.ones((45, 60)), np.full(60, -1.0),
                               np.full(60, 1.0))
