@@ -60,7 +60,7 @@ def capture(case, every, duration):
         return solve(run, B, g, A, lo_A, lo, hi, active)
 
     def elastic_kept(run, g, B, c, A, lo, hi):
-        keep("elastic", (B, g, c, A, lo, hi, np.full(len(c), max(run.nu, run.st.sqp_elastic))))
+        keep("elastic", (B, g, c, A, lo, hi, max(run.nu, run.st.sqp_elastic)))
         return elastic(run, g, B, c, A, lo, hi)
 
     sqp._Run._solve, sqp._Run._elastic = solve_kept, elastic_kept  # restored below
@@ -70,18 +70,6 @@ def capture(case, every, duration):
     finally:
         sqp._Run._solve, sqp._Run._elastic = solve, elastic
     return kept
-
-
-def _elastic_form(B, g, c, A, lo, hi, nu):
-    """The arguments of the l1-elastic QP of ``sqp._Run._elastic``, in its dense form."""
-    P, m = len(g), len(c)
-    Be = np.zeros((P + m, P + m))
-    Be[:P, :P] = B
-    Be[np.arange(P, P + m), np.arange(P, P + m)] = sqp._SLACK_REG
-    ge = np.r_[g, nu]
-    Ae = np.hstack([A, np.eye(m)])
-    bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, sqp._INF)])
-    return (Be, ge, Ae, -c, *bounds)
 
 
 def _sparse_or_none(piqp, args):
@@ -107,7 +95,7 @@ def compare(kept):
                 dense_args = (B, g, A, lo_A, lo, hi)
             else:
                 B, g, c, A, lo, hi, nu = q
-                dense_args = _elastic_form(B, g, c, A, lo, hi, nu)
+                dense_args = sqp.elastic_form(g, B, c, A, lo, hi, nu)
                 active = None
             with threadpool_limits(limits=1, user_api="blas"):
                 t0 = time.perf_counter()

@@ -193,6 +193,7 @@ class Predictor:
         if H < 1:
             raise ParameterError(f"steps: expected a horizon of at least 1 tick, got {H}")
         self.method = method
+        self.groups = coupling_blocks(self)  # (robots, parameters) of each coupling group (Eq. (14))
         if method == "banded":
             self._init_banded()
         else:
@@ -330,7 +331,7 @@ class Predictor:
         self.conv_s = np.tril(float(model.Ad[0]) ** np.maximum(lag, 0))
         # Sensitivity columns stacked over the coupling groups: robot r's column c is the c-th parameter of r's
         # group (the sensitivities vanish across groups), so a chunk carries the widest group's columns, not P.
-        groups = coupling_blocks(self)
+        groups = self.groups
         self.col = np.zeros(P, int)
         for _, params in groups:
             self.col[params] = np.arange(len(params))

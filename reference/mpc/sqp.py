@@ -51,7 +51,7 @@ from ..exceptions import SolverError
 from .predictor import coupling_blocks
 from .qp import _INF, QP_SOLVERS, _working_set, load_qp_solver, load_sparse_solver  # noqa: F401 (re-exported)
 
-__all__ = ["QP_SOLVERS", "SQPState", "minimize_sqp", "gauss_newton", "coupling_blocks", "load_qp_solver"]
+__all__ = ["QP_SOLVERS", "SQPState", "minimize_sqp", "gauss_newton", "coupling_blocks", "elastic_form", "load_qp_solver"]
 
 _NU_FACTOR = 2.0  # merit weight: at least this times the largest multiplier (exact l1 penalty: nu > ||y||_inf)
 _COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per robot over the horizon [m^2]
@@ -128,16 +128,10 @@ class SQPState:
         self.solve_sparse = load_sparse_solver()  # the large QPs' (SPARSE_QP_MIN, ELASTIC_SPARSE_MIN), or None
         self.warm = bool(warm)
         self.next_active = frozenset()  # keys, in the next tick's labels
-        self._blocks = {}  # (N, parameters) -> coupling_blocks (the controller reuses its predictors likewise)
 
     def blocks(self, pred):
-        """:func:`coupling_blocks` of ``pred``, computed once per parameter structure (Eq. (14))."""
-        key = (pred.n, pred.params.tobytes())
-        if key not in self._blocks:
-            if len(self._blocks) > 256:
-                self._blocks.clear()
-            self._blocks[key] = coupling_blocks(pred)
-        return self._blocks[key]
+        """:func:`coupling_blocks` of ``pred`` (Eq. (14)): the predictor's, computed once when it was built."""
+        return pred.groups
 
     def guess(self, keys, n_vars):
         """Working set (free bounds, then -1 on the rows expected active) from the previous tick (Remark 1)."""
@@ -281,27 +275,53 @@ class _Run:
         """``min 0.5 d'Bd + g'd + nu_e sum(s)``, ``c + A d + s >= 0``, ``s >= 0`` (Fletcher's Sl1QP subproblem)."""
         P, m = len(g), len(c)
         self.elastic += 1
-        ge = np.r_[g, np.full(m, max(self.nu, self.st.sqp_elastic))]
-        bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, _INF)])
+        nu = max(self.nu, self.st.sqp_elastic)
 
         def dense():
-            Be = np.zeros((P + m, P + m))
-            Be[:P, :P] = B
-            Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
             # warm start: the working set of the tick's last elastic QP on the same rows (nearly the same QP again)
             warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
-            return self.state.solve_qp(Be, ge, np.hstack([A, np.eye(m)]), -c, *bounds, warm)
+            return self.state.solve_qp(*elastic_form(g, B, c, A, lo, hi, nu), warm)
 
         if self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN:
-            Bs = sparse.block_diag([sparse.csc_matrix(B), sparse.identity(m, format="csc") * _SLACK_REG], "csc")
-            As = sparse.hstack([sparse.csc_matrix(A), sparse.identity(m, format="csc")], "csc")
-            res = self._sparse_first((Bs, ge, As, -c, *bounds, None), dense)
+            res = self._sparse_first((*elastic_form(g, B, c, A, lo, hi, nu, sparse_form=True), None), dense)
         else:
             res = dense()
         if res is None:
             raise SolverError("QP: the l1-elastic subproblem was reported infeasible (it has a feasible point)")
         self.elastic_active, self.elastic_keys = res[2], self.keys
         return res
+
+
+def elastic_form(g, B, c, A, lo, hi, nu, sparse_form=False):
+    """The l1-elastic QP of the rows ``c + A d >= 0`` with slack weight ``nu`` (Section 3; :meth:`_Run._elastic`).
+
+    Parameters
+    ----------
+    g, B, c, A, lo, hi
+        The QP of an iteration: gradient, Hessian, row values and Jacobian, bounds of the step.
+    nu : float
+        Weight of the slacks' sum.
+    sparse_form : bool
+        ``B_e`` and ``A_e`` as CSC matrices (for PIQP's sparse solver) instead of ndarrays.
+
+    Returns
+    -------
+    tuple
+        ``(B_e, g_e, A_e, lo_A, lo_e, hi_e)`` over ``(d, s)``, in the contract of :mod:`reference.mpc.qp`.
+    """
+    m = len(c)
+    ge = np.r_[g, np.full(m, nu)]
+    bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, _INF)])
+    if sparse_form:
+        Be = sparse.block_diag([sparse.csc_matrix(B), sparse.identity(m, format="csc") * _SLACK_REG], "csc")
+        Ae = sparse.hstack([sparse.csc_matrix(A), sparse.identity(m, format="csc")], "csc")
+    else:
+        P = len(g)
+        Be = np.zeros((P + m, P + m))
+        Be[:P, :P] = B
+        Be[np.arange(P, P + m), np.arange(P, P + m)] = _SLACK_REG
+        Ae = np.hstack([A, np.eye(m)])
+    return Be, ge, Ae, -c, *bounds
 
 
 def _trial(run, x, d, J, c, viol, predicted):
