@@ -394,17 +394,18 @@ class _Recorder:
             return out
 
         def qp(run, x, g, B, c, A, active, **kw):
-            radius, soc, self.keys = run.radius, run.soc, list(run.keys)
+            radius, soc, self.keys, n_elastic = run.radius, run.soc, list(run.keys), run.elastic
             out = real_qp(run, x, g, B, c, A, active, **kw)
             self.events.append(dict(kind="qp", x=x.copy(), c=c.copy(), A=A.copy(), d=out[0].copy(),
                                     y=out[1].copy(), lin_viol=out[3], radius=radius, soc=soc, keys=self.keys,
-                                    active=None if active is None else active.copy(), act=out[2].copy()))
+                                    active=None if active is None else active.copy(), act=out[2].copy(),
+                                    elastic=run.elastic > n_elastic, slack_weight=run.st.sqp_elastic))
             return out
 
         def trial(run, x, d, J, c, viol, predicted):
             out = real_trial(run, x, d, J, c, viol, predicted)
             self.events.append(dict(kind="trial", d=d.copy(), J=J, viol=viol, predicted=predicted, nu=run.nu,
-                                    ratio=out[0], xt=out[1].copy(), ct=out[3].copy(), soc=run.soc))
+                                    ratio=out[0], xt=out[1].copy(), Jt=out[2], ct=out[3].copy(), soc=run.soc))
             return out
 
         def solve(run, x, info):
@@ -455,7 +456,7 @@ _COUNTS = {  # (seed, settings, warm start, (elastic QPs, corrections, extension
     "small gain bound": (0, dict(gain_bound=2.0), "zero", (1, 1, 0)),  # the radius shrinks below sqp_tol
     "extension": (0, dict(prune=0.0, sqp_tol=1e-6), "hold", (0, 0, 1)),  # no row selected at the start
     "extension of a selection": (0, dict(prune=0.03, sqp_tol=1e-6), "hold", (0, 0, 1)),  # three rows at the start
-    "corrections": (1, dict(gain_bound=4.0, sqp_tol=1e-6), "zero", (1, 2, 0)),
+    "corrections": (1, dict(gain_bound=3.0, sqp_tol=1e-6), "zero", (1, 2, 0)),
 }
 
 
@@ -593,6 +594,35 @@ def test_a_solve_started_at_a_kkt_point_takes_one_qp_and_evaluates_no_trial_poin
     np.testing.assert_array_equal(x, x_star)
 
 
+@pytest.mark.parametrize("elastic", [True, False])
+def test_rows_that_hold_to_feas_tol_with_an_inconsistent_linearization_end_the_solve_where_its_step_raises_the_cost(
+        monkeypatch, elastic):
+    """At the answer of a tight solve (its rows hold), a first QP that comes out inconsistent (its elastic form
+    solved, injected) with a step that raises the model's cost: the solve ends at once, converged, at the start,
+    with no trial point (the elastic QP could only trade cost for violations below ``feas_tol``).  The same step
+    from a consistent QP is no such stop: it is tried."""
+    prob = _problem(0)
+    _, x_star, _, _ = _run(prob, np.zeros(prob.pred.P), _settings())
+    prob = _problem(0)
+    real_qp = sqp._Run.qp
+
+    def injected(run, x, g, B, c, A, active, correction=False):
+        d, y, act, lin_viol = real_qp(run, x, g, B, c, A, active, correction)
+        run.elastic += elastic
+        up = 1e-3 * g / np.linalg.norm(g)  # along the gradient: the model's cost rises
+        assert -(g @ up + 0.5 * up @ (B @ up)) < 0.0
+        return up, y, act, lin_viol
+
+    monkeypatch.setattr(sqp._Run, "qp", injected)
+    status, x, best, info = _run(prob, x_star, _settings(sqp_tol=1e-6, sqp_maxiter=3))
+    assert status is None and float((-prob.constraints(x_star)).max(initial=0.0)) <= 1e-4
+    if elastic:
+        assert info["nit"] == 1 and info["n_eval_sqp"] == 1 and info["models"] == 1
+        np.testing.assert_array_equal(x, x_star)
+    else:
+        assert info["nit"] > 1 and info["n_eval_sqp"] > 1
+
+
 _TICKS = {  # (seed, settings, warm start): the iterations these exercise
     "infeasible start": (0, dict(), "zero"),  # large multipliers, every step taken
     "feasible start": (1, dict(), "hold"),  # multipliers below 0.5 on the first QP
@@ -611,8 +641,9 @@ def _iterations(events):
             model = e
         elif e["kind"] == "qp" and main_trial_soc is not None and e["soc"] > main_trial_soc:  # a correction
             iterations[-1]["soc_qp"], main_trial_soc = e, None
-        elif e["kind"] == "qp":  # the iteration's QP
-            nu, main_trial_soc = max(nu, 2.0 * float(e["y"].max(initial=0.0))), None
+        elif e["kind"] == "qp":  # the iteration's QP: nu at least twice its multipliers, or its slack weight
+            floor = e["slack_weight"] if e["elastic"] else 2.0 * float(e["y"].max(initial=0.0))
+            nu, main_trial_soc = max(nu, floor), None
             iterations.append(dict(qp=e, g=model["g"], B=model["B"], nu=nu, trials=[], soc_qp=None))
         else:
             main_trial_soc = e["soc"] if not iterations[-1]["trials"] else None
@@ -631,10 +662,11 @@ def _ratio_and_point(it):
 @pytest.mark.parametrize("case", list(_TICKS))
 def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_ratio(monkeypatch, case):
     """Each step's predicted decrease is that of the QP model on the l1 merit,
-    ``-(g'd + d'Bd / 2) + nu (||c^-||_1 - ||(c + A d)^-||_1)``, with ``nu`` twice the largest QP multiplier so
-    far (the least weight of an exact penalty, never decreasing); a second-order correction is rated against the
-    same prediction.  The radius then becomes ``0.25 |d|_inf`` below a ratio of 0.25, doubles (at most to twice
-    the gain bound) above 0.75 when the step reached it, and stays otherwise (Nocedal & Wright, Alg. 4.1)."""
+    ``-(g'd + d'Bd / 2) + nu (||c^-||_1 - ||(c + A d)^-||_1)``, with ``nu`` at least twice the multipliers of
+    every consistent QP so far (the least weight of an exact penalty) and at least the slack weight ``sqp_elastic``
+    after an elastic one, never decreasing; a second-order correction is rated against the same prediction.  The
+    radius then becomes ``0.25 min(|d|_inf, radius)`` below a ratio of 0.25, doubles (at most to twice the gain
+    bound) above 0.75 when the step reached it, and stays otherwise (Nocedal & Wright, Alg. 4.1)."""
     seed, over, start = _TICKS[case]
     prob, st = _problem(seed), _settings(**over)
     x0 = np.zeros(prob.pred.P) if start == "zero" else _hold(prob)
@@ -659,8 +691,8 @@ def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_r
             assert len(trials) == 2 and trials[1]["predicted"] == main["predicted"]
             np.testing.assert_array_equal(trials[1]["d"], it["soc_qp"]["d"])
         ratio = _ratio_and_point(it)[0]
-        if ratio < 0.25:
-            assert r_next == 0.25 * step
+        if ratio < 0.25:  # of the step, or of the radius where the QP solver overstepped it by its tolerance
+            assert r_next == 0.25 * min(step, r)
         elif ratio > 0.75 and step >= 0.99 * r:
             assert r_next == min(2.0 * r, 2.0 * ub)
         else:
@@ -677,24 +709,25 @@ _STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6
           # every second tick selected: left-out rows violated, less than a selected one
           "most violated row selected, thinned": (0, dict(prune=0.0, sqp_tol=1e-6, thin=2), "zero")}
 # how each case's solves end (and whether the selection is extended on the way)
-_STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"kkt"}, "small radius": {"maxiter"},
+_STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"done"}, "small radius": {"maxiter"},
                "small gain bound": {"radius"}, "radius above the bound": {"radius"}, "corrections that help": {"kkt"},
-               "extension inside a solve": {"extended", "kkt"}, "maxiter": {"maxiter"},
+               "extension inside a solve": {"extended", "done"}, "maxiter": {"maxiter"},
                "small step as predicted": {"done"}, "small step as predicted, feasible start": {"done"},
                "small step at the trust region": {"done"},  # a step that reached the radius is no KKT point
-               "extension of a selection": {"extended", "kkt"}, "most violated row selected": {"kkt"},
+               "extension of a selection": {"extended", "done"}, "most violated row selected": {"kkt"},
                "most violated row selected, thinned": {"kkt"}}
 
 
 @pytest.mark.parametrize("case", list(_STOPS))
 def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_radius_or_maxiter(monkeypatch, case):
     """The stopping rules of a solve, iteration by iteration: at the KKT test (rows hold, step inside the trust
-    region, step or predicted decrease at most ``sqp_tol``) before any trial, converged at ``x``; after a step
-    taken that was small, rated within 0.5 of 1 and feasible on the selected and then the full set, converged at
-    the new point; after a rejected step (ratio below 1e-4) that left the radius below ``sqp_tol``, not converged;
-    else at ``sqp_maxiter`` QPs, not converged.  A step is taken when its ratio is at least 1e-4, and a rejected
-    step whose rows came out worse than linearized gets one correction: the QP again, warm-started with the
-    step's working set, with the rows shifted by ``c(x + d) - A d``.  The selection is extended only at a point
+    region, step or predicted decrease at most ``sqp_tol``) before any trial, converged at ``x``, and where the
+    rows hold but an elastic QP's step raises the model's cost; after a step taken that was small and rated within
+    0.5 of 1, or that ended inside the trust region with ``|1 - ratio| predicted <= sqp_tol J_t``, and feasible on
+    the selected and then the full set, converged at the new point; after a rejected step (ratio below 1e-4)
+    that left the radius below ``sqp_tol``, not converged; else at ``sqp_maxiter`` QPs, not converged.  A step is
+    taken when its ratio is at least 1e-4, and a rejected step whose rows came out worse than linearized gets one
+    correction: the QP again, warm-started with the step's working set, with the rows shifted by ``c(x + d) - A d``.  The selection is extended only at a point
     infeasible on the full set by more than ``feas_tol`` and than on the selected rows."""
     seed, over, start = _STOPS[case]
     over = dict(over)
@@ -714,10 +747,16 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
             step, decrease = float(np.abs(d).max()), -float(g @ d + 0.5 * d @ (B @ d))
             J = prob.objective_value(qp["x"]) * run.jscale
             small = step <= st.sqp_tol or abs(decrease) <= st.sqp_tol * J
-            if float((-qp["c"]).max(initial=0.0)) <= st.feas_tol and step < 0.99 * qp["radius"] and small:
+            holds = float((-qp["c"]).max(initial=0.0)) <= st.feas_tol
+            if holds and step < 0.99 * qp["radius"] and small:
                 assert last and not it["trials"] and converged
                 np.testing.assert_array_equal(x_out, x_k)
                 stops.add("kkt")
+                continue
+            if holds and qp["elastic"] and decrease <= 0.0:  # inconsistent rows that hold to feas_tol
+                assert last and not it["trials"] and converged
+                np.testing.assert_array_equal(x_out, x_k)
+                stops.add("inconsistent")
                 continue
             main = it["trials"][0]
             worse = float(np.maximum(-main["ct"], 0.0).sum()) > qp["lin_viol"]
@@ -726,8 +765,10 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                 np.testing.assert_allclose(it["soc_qp"]["c"], main["ct"] - qp["A"] @ d, rtol=1e-12, atol=1e-15)
                 np.testing.assert_array_equal(it["soc_qp"]["active"], qp["act"])
             ratio, xt, corrected = _ratio_and_point(it)
-            done = (small and abs(main["ratio"] - 1.0) <= 0.5 and float((-main["ct"]).max(initial=0.0)) <= st.feas_tol
-                    and not corrected)
+            interior = (step < 0.99 * qp["radius"]
+                        and abs(1.0 - main["ratio"]) * main["predicted"] <= st.sqp_tol * main["Jt"])
+            done = ((small and abs(main["ratio"] - 1.0) <= 0.5 or interior)
+                    and float((-main["ct"]).max(initial=0.0)) <= st.feas_tol and not corrected)
             r_next = iterations[k + 1]["qp"]["radius"] if not last else run.radius
             if ratio < 1e-4:
                 x_next = x_k
@@ -744,7 +785,7 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                 if not last and iterations[k + 1]["qp"]["keys"] != qp["keys"]:  # the selection was extended
                     assert v > st.feas_tol and v > float((-main["ct"]).max(initial=0.0))
                     stops.add("extended")
-            if last and not ({"kkt", "radius", "done"} & stops):
+            if last and not ({"kkt", "inconsistent", "radius", "done"} & stops):
                 assert len(iterations) == st.sqp_maxiter and not converged
                 stops.add("maxiter")
             if last:

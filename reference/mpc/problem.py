@@ -190,6 +190,12 @@ class MPCProblem:
         self._rects = np.asarray(self.obstacles, float).reshape(-1, 4)
         self._held = np.argwhere(np.asarray(self.obs_mask, bool).reshape(self.pred.n, -1))  # (robot, obstacle)
 
+    @property
+    def tick_weights(self):
+        """Weight of ``||E[n]||^2`` at ticks ``0..H`` in the cost of Eq. (21): ``w_stage`` from tick 1 on, plus
+        ``w_term`` (do not modify)."""
+        return self._w
+
     # -- evaluation, cached by x ------------------------------------------------------
     def evaluate(self, x, sens=True):
         """Predict at scaled gains ``x`` (Eq. (22)), and the sensitivities if ``sens``; both cached by ``x``."""

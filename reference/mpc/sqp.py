@@ -27,14 +27,16 @@ tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
 replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit
 ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after one second-order
-correction of the rows when they came out worse than linearized); the radius follows the ratio of the two. The
-iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below ``sqp_tol``,
-the rows holding), also right after a step the model predicted well, or
-after ``sqp_maxiter`` QPs. Every accepted iterate is re-checked on the full constraint set (the selection is
-valid near the warm start only) and the selection extended where a left-out row is the most violated one; the
-best feasible point is kept, and an answer infeasible on the full set is solved again on the extended selection,
-exactly as the SLSQP path of :class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its
-``_minimize`` contract).
+correction of the rows when they came out worse than linearized); the radius follows the ratio of the two, and
+``nu`` is at least twice the multipliers of each consistent QP and at least the slack weight after an elastic one.
+The iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below
+``sqp_tol``, the rows holding); where the rows hold to ``feas_tol`` but their linearization is inconsistent and the
+elastic step raises the cost; right after a feasible step that was small and as predicted, or that ended inside
+the trust region with the model's error along it at most ``sqp_tol`` of the cost; or after ``sqp_maxiter`` QPs.
+Every accepted iterate is re-checked on the full constraint set (the selection is valid near the warm start
+only) and the selection extended where a left-out row is the most violated one; the best feasible point is kept,
+and an answer infeasible on the full set is solved again on the extended selection, exactly as the SLSQP path of
+:class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its ``_minimize`` contract).
 
 References: Nocedal & Wright, *Numerical Optimization* (2006), Secs. 10.3, 18.3, 18.5; Arnstrom, Bemporad &
 Axehill, IEEE TAC 67(8), 2022 (DAQP).
@@ -180,7 +182,7 @@ def gauss_newton(prob, x, blocks=None):
     pred = prob.prediction(x)  # E and S = dE / dtheta of Eq. (22), (H + 1, N, 2[, P])
     H, P = prob.pred.H, prob.pred.P
     blocks = coupling_blocks(prob.pred) if blocks is None else blocks
-    rw = np.sqrt(prob.w_stage * np.r_[0.0, np.ones(H)] + np.asarray(prob.w_term, float))
+    rw = np.sqrt(prob.tick_weights)
     wk = np.asarray(prob.w_gain, float)
     s = prob.scale
     g = 2.0 * s * s * wk * x
@@ -351,21 +353,31 @@ def _solve_selected(run, x, info):
         if model is None:
             model = run.model(x)
         g, B, A = model
+        n_elastic = run.elastic
         d, y, act, lin_viol = run.qp(x, g, B, c, A, run.active)
         run.iters += 1
         viol, worst = _violation1(c), float((-c).max(initial=0.0))
-        run.nu = max(run.nu, _NU_FACTOR * float(y.max(initial=0.0)))
+        # the merit weighs violations as the QP did: at least twice the multipliers of a consistent QP; at least the
+        # slack weight of an elastic one (its multipliers are capped there, so they would only double it)
+        elastic = run.elastic > n_elastic
+        run.nu = max(run.nu, st.sqp_elastic if elastic else _NU_FACTOR * float(y.max(initial=0.0)))
         step = float(np.abs(d).max(initial=0.0))
         decrease = -float(g @ d + 0.5 * d @ (B @ d))  # the QP model's predicted decrease of J / J_0
         small = step <= st.sqp_tol or abs(decrease) <= st.sqp_tol * J
-        # KKT test (a step inside the trust region: at d = 0 the QP's conditions are those of the problem)
-        if worst <= st.feas_tol and step < 0.99 * run.radius and small:
+        # KKT test (a step inside the trust region: at d = 0 the QP's conditions are those of the problem); or
+        # the rows hold to feas_tol, their linearization is inconsistent and the elastic QP's step raises the
+        # cost: it only trades cost for violations below the tolerance
+        if worst <= st.feas_tol and ((step < 0.99 * run.radius and small) or (elastic and decrease <= 0.0)):
             run.active = act
             return x, True
         predicted = decrease + run.nu * (viol - lin_viol)  # of the l1 merit J / J_0 + nu ||c^-||_1
         ratio, xt, Jt, ct = _trial(run, x, d, J, c, viol, predicted)
-        # the step was small and as the model predicted: the next one would be smaller still (no new model)
-        done = small and abs(ratio - 1.0) <= 0.5 and float((-ct).max(initial=0.0)) <= st.feas_tol
+        # no new model where the next step could gain little: this one was small and as the model predicted, or
+        # it ended inside the trust region (the model's minimizer) and the model erred along it by at most
+        # sqp_tol of the cost
+        done = float((-ct).max(initial=0.0)) <= st.feas_tol and (
+            (small and abs(ratio - 1.0) <= 0.5)
+            or (step < 0.99 * run.radius and abs(1.0 - ratio) * predicted <= st.sqp_tol * Jt))
         if ratio < _ACCEPT and _violation1(ct) > lin_viol:
             run.soc += 1
             p, _, _, _ = run.qp(x, g, B, ct - A @ d, A, act, correction=True)
@@ -373,7 +385,7 @@ def _solve_selected(run, x, info):
             if ratio_c > ratio:
                 ratio, xt, Jt, ct, done = ratio_c, xc, Jc, cc, False
         if ratio < _POOR:
-            run.radius = _SHRINK * step
+            run.radius = _SHRINK * min(step, run.radius)  # a QP solver may overstep the box by its tolerance
         elif ratio > _GOOD and step >= 0.99 * run.radius:
             run.radius = min(2.0 * run.radius, 2.0 * run.ub)
         if ratio < _ACCEPT:
