@@ -714,7 +714,7 @@ _STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"done"}, "small r
                "extension inside a solve": {"extended", "done"}, "maxiter": {"maxiter"},
                "small step as predicted": {"done"}, "small step as predicted, feasible start": {"done"},
                "small step at the trust region": {"done"},  # a step that reached the radius is no KKT point
-               "extension of a selection": {"extended", "done"}, "most violated row selected": {"kkt"},
+               "extension of a selection": {"extended", "withdrawn", "done"}, "most violated row selected": {"kkt"},
                "most violated row selected, thinned": {"kkt"}}
 
 
@@ -727,19 +727,21 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
     the selected and then the full set, converged at the new point; after a rejected step (ratio below 1e-4)
     that left the radius below ``sqp_tol``, not converged; else at ``sqp_maxiter`` QPs, not converged.  A step is
     taken when its ratio is at least 1e-4, and a rejected step whose rows came out worse than linearized gets one
-    correction: the QP again, warm-started with the step's working set, with the rows shifted by ``c(x + d) - A d``.  The selection is extended only at a point
-    infeasible on the full set by more than ``feas_tol`` and than on the selected rows."""
+    correction: the QP again, warm-started with the step's working set, with the rows shifted by
+    ``c(x + d) - A d``.  The selection is extended only at a point infeasible on the full set by more than
+    ``feas_tol`` and than on the selected rows; a step to such a point from a point known inside the full set is
+    withdrawn, and the QP solved again at that point with the rows added."""
     seed, over, start = _STOPS[case]
     over = dict(over)
     prob, thin = _problem(seed), over.pop("thin", 1)
     prob.thin, st = thin, _settings(**over)
     x0 = np.zeros(prob.pred.P) if start == "zero" else _hold(prob)
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
-    stops = set()
+    stops, n_withdrawn = set(), 0
     for solve in rec.solves:
         run, (x_out, converged) = solve["run"], solve["out"]
         iterations = _iterations(rec.events[solve["first_event"]:solve["last_event"]])
-        x_k = solve["x"]
+        x_k, x_feasible = solve["x"], False  # x_k inside the full set (known after a step)
         for k, it in enumerate(iterations):
             last, qp = k == len(iterations) - 1, it["qp"]
             np.testing.assert_array_equal(qp["x"], x_k)
@@ -777,21 +779,29 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                     assert info["sqp_message"] == "trust region below sqp_tol: no decrease of the l1 merit"
                     stops.add("radius")
             else:
-                x_next = xt
                 v = prob.violation(xt)
-                if done and v <= st.feas_tol:
-                    assert last and converged
-                    stops.add("done")
-                if not last and iterations[k + 1]["qp"]["keys"] != qp["keys"]:  # the selection was extended
-                    assert v > st.feas_tol and v > float((-main["ct"]).max(initial=0.0))
+                chosen = it["trials"][1] if corrected else main
+                left_out = v > st.feas_tol and v > float((-chosen["ct"]).max(initial=0.0))
+                rows_next = run.keys if last else iterations[k + 1]["qp"]["keys"]
+                if rows_next != qp["keys"]:  # the selection was extended
+                    assert left_out
                     stops.add("extended")
+                if left_out and x_feasible and rows_next != qp["keys"]:
+                    x_next = x_k  # withdrawn: the QP again at x_k, with the rows the step violated
+                    stops.add("withdrawn")
+                    n_withdrawn += 1
+                else:
+                    x_next, x_feasible = xt, v <= st.feas_tol
+                    if done and v <= st.feas_tol:
+                        assert last and converged
+                        stops.add("done")
             if last and not ({"kkt", "inconsistent", "radius", "done"} & stops):
                 assert len(iterations) == st.sqp_maxiter and not converged
                 stops.add("maxiter")
             if last:
                 np.testing.assert_array_equal(x_out, x_next)
             x_k = x_next
-    assert stops == _STOP_KINDS[case]
+    assert stops == _STOP_KINDS[case] and info["withdrawn"] == n_withdrawn
 
 
 def test_a_rejected_step_keeps_the_point_and_its_model_and_shrinks_the_radius(monkeypatch):

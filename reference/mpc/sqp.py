@@ -34,9 +34,11 @@ The iteration stops at a KKT point of the selected problem (the QP's step or its
 elastic step raises the cost; right after a feasible step that was small and as predicted, or that ended inside
 the trust region with the model's error along it at most ``sqp_tol`` of the cost; or after ``sqp_maxiter`` QPs.
 Every accepted iterate is re-checked on the full constraint set (the selection is valid near the warm start
-only) and the selection extended where a left-out row is the most violated one; the best feasible point is kept,
-and an answer infeasible on the full set is solved again on the extended selection, exactly as the SLSQP path of
-:class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its ``_minimize`` contract).
+only) and the selection extended where a left-out row is the most violated one (a step that left the full set
+that way from a point inside it is withdrawn, and the QP solved again there with the rows); the best feasible
+point is kept, and an answer infeasible on the full set is solved again on the extended selection, exactly as
+the SLSQP path of :class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its
+``_minimize`` contract).
 
 References: Nocedal & Wright, *Numerical Optimization* (2006), Secs. 10.3, 18.3, 18.5; Arnstrom, Bemporad &
 Axehill, IEEE TAC 67(8), 2022 (DAQP).
@@ -210,6 +212,7 @@ class _Run:
         self.jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
         self.evals = self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
         self.sparse_failed = 0  # QPs PIQP's sparse solver failed on, solved again by the tick's solver
+        self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
@@ -341,14 +344,16 @@ def _solve_selected(run, x, info):
     correction (the QP again with the rows shifted by their curvature along the step, Nocedal & Wright
     Alg. 18.3); a rejected step keeps the model of the last iterate and shrinks the radius.  Every accepted
     iterate is re-checked on the full set (Eqs. (23)-(25)); when a left-out row is the most violated one, the
-    selection is extended there before the next QP (the selection is valid near the warm start only).
+    selection is extended there before the next QP (the selection is valid near the warm start only).  Where the
+    step started inside the full set, it is withdrawn: the next QP is solved at the same point, with a new model
+    (the added rows' Jacobian), a constraint-generation step that keeps the iterate inside the full set.
     """
     st, prob = run.st, run.prob
     keys = _row_keys(prob)
     run.active = run.state.guess(keys, len(x)) if run.keys is None else _remap(keys, run.keys, run.active)
     run.keys = keys
     J, c = run.value(x)
-    model = None
+    model, x_feasible = None, False  # x inside the full set (known after a step)
     for _ in range(st.sqp_maxiter):
         if model is None:
             model = run.model(x)
@@ -393,13 +398,25 @@ def _solve_selected(run, x, info):
                 info["sqp_message"] = "trust region below sqp_tol: no decrease of the l1 merit"
                 return x, False
             continue
+        v = prob.violation(xt)
+        run.best.note(xt)
+        left_out = v > st.feas_tol and v > float((-ct).max(initial=0.0))  # the worst row at xt is not selected
+        if left_out and x_feasible and prob.extend_selection(xt, st.prune):
+            # the step left the full set through rows the QP did not see, from a point inside it: it is withdrawn,
+            # and the QP solved again at x with those rows (a new model: their Jacobian)
+            run.extended += 1
+            run.withdrawn += 1
+            new = _row_keys(prob)
+            run.active, run.keys = _remap(new, run.keys, run.active), new
+            J, c = run.value(x)
+            model = None
+            continue
         x, J, c, model, run.active = xt, Jt, ct, None, act
         run.x = x
-        v = prob.violation(x)
-        run.best.note(x)
-        if done and v <= st.feas_tol:
+        x_feasible = v <= st.feas_tol
+        if done and x_feasible:
             return x, True
-        if v > st.feas_tol and v > float((-c).max(initial=0.0)) and prob.extend_selection(x, st.prune):
+        if left_out and prob.extend_selection(x, st.prune):
             run.extended += 1
             new = _row_keys(prob)
             run.active, run.keys = _remap(new, run.keys, run.active), new
@@ -429,7 +446,8 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         ``time.perf_counter()`` deadline [s].
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (of which ``elastic_known``
-        without posing the inconsistent QP again), ``extended`` and any message.
+        without posing the inconsistent QP again), ``extended`` (of which ``withdrawn`` withdrew the step that
+        found the rows), ``soc``, ``models``, ``radius``, ``sparse_failed`` and any message.
     state : SQPState, optional
         Carried across ticks by the controller (a fresh one when left out).
 
@@ -462,5 +480,5 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info["nit"] = info.get("nit", 0) + run.iters
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
                 extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
-                sparse_failed=run.sparse_failed)
+                sparse_failed=run.sparse_failed, withdrawn=run.withdrawn)
     return status, run.x
