@@ -183,6 +183,10 @@ def test_quick_form_takes_the_first_and_last_axis_values_two_seeds_and_five_seco
     runs = pk.runs()
     assert all(r.scenario["mpc"] == {"fate_margin": True} for r in runs)
     assert {(r.seed_index, canonical_json({k: v for k, v in r.scenario.items() if k != "mpc"})) for r in runs} == same
+    # the same cells with the SQP (paper_notes.md, section 10): network.toml's runs but for the solver
+    sq = load_spec(CAMPAIGNS / "packetized_sqp.toml").runs()
+    assert len(sq) == 5 * 20 and all(r.scenario["mpc"] == {"fate_margin": False, "solver": "sqp"} for r in sq)
+    assert {(r.seed_index, canonical_json({k: v for k, v in r.scenario.items() if k != "mpc"})) for r in sq} == same
 
 
 # ----------------------------------------------------------------------------- bad input
