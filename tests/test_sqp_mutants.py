@@ -402,8 +402,8 @@ class _Recorder:
                                     elastic=run.elastic > n_elastic, slack_weight=run.st.sqp_elastic))
             return out
 
-        def trial(run, x, d, J, c, viol, predicted):
-            out = real_trial(run, x, d, J, c, viol, predicted)
+        def trial(run, x, d, J, viol, predicted):
+            out = real_trial(run, x, d, J, viol, predicted)
             self.events.append(dict(kind="trial", d=d.copy(), J=J, viol=viol, predicted=predicted, nu=run.nu,
                                     ratio=out[0], xt=out[1].copy(), Jt=out[2], ct=out[3].copy(), soc=run.soc))
             return out
@@ -495,7 +495,7 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
         assert info["sqp_message"] == "trust region below sqp_tol: no decrease of the l1 merit"
 
 
-@pytest.mark.parametrize("case", ["two solves", "extension inside a solve"])
+@pytest.mark.parametrize("case", ["two solves", "extension inside a solve", "a stop at the KKT test"])
 def test_each_qp_is_warm_started_with_the_working_set_of_the_last_step_and_the_tick_with_the_last_ticks_rows(
         monkeypatch, case):
     """Remark 1's warm start: the tick's first QP gets the rows the state expects active (``SQPState.guess``);
@@ -503,9 +503,12 @@ def test_each_qp_is_warm_started_with_the_working_set_of_the_last_step_and_the_t
     step), carried to the rows of the current selection when it changed (a repeated solve, or an extension inside
     a solve); the state keeps the rows of the last working set, one tick earlier.  Cases: two solves of two QPs
     (``sqp_maxiter = 2``, the first ending infeasible); a feasible start with no row selected (``prune = 0``)
-    where the selection is extended after a step."""
+    where the selection is extended after a step; a solve that ends at the KKT test, whose last QP's working set
+    the state keeps."""
     if case == "two solves":
         prob, st, x0 = _problem(0), _settings(sqp_maxiter=2), None
+    elif case == "a stop at the KKT test":  # the last QP's working set, not the last step's, goes to the next tick
+        prob, st, x0 = _problem(0), _settings(), None
     else:
         prob, st = _problem(0), _settings(prune=0.0, sqp_tol=1e-6, sqp_maxiter=10)
         x0 = _hold(prob)
@@ -520,6 +523,9 @@ def test_each_qp_is_warm_started_with_the_working_set_of_the_last_step_and_the_t
     assert status is None and info["elastic"] == 0 and len(calls) == info["nit"]
     if case == "two solves":
         assert len(rec.solves) == 2 and info["extended"] == 0
+    elif case == "a stop at the KKT test":
+        assert len(rec.solves) == 1 and info["extended"] == 0
+        assert rec.events[-1]["kind"] == "qp"  # the solve ended at a QP, with no trial after it
     else:
         assert len(rec.solves) == 1 and info["extended"] == 1 and not keys0
     P = prob.pred.P
@@ -535,6 +541,9 @@ def test_each_qp_is_warm_started_with_the_working_set_of_the_last_step_and_the_t
     run = rec.solves[0]["run"]
     expected = {(k[0], k[1] - 1) + k[2:] for k, a in zip(run.keys, run.active[P:]) if a}
     assert expected and state.next_active == expected
+    if case == "a stop at the KKT test":  # the working set of that last QP
+        last = rec.of("qp")[-1]
+        assert expected == {(k[0], k[1] - 1) + k[2:] for k, a in zip(last["keys"], last["act"][P:]) if a}
 
 
 # ----------------------------------------------------------------------------- the iteration
@@ -550,7 +559,7 @@ def test_a_trial_point_is_clipped_to_the_gain_bound_and_rated_by_actual_over_pre
     d = np.where(np.arange(P) % 2 == 0, 2.0 * run.ub, -0.1)  # every second gain past the bound
     J, c = run.value(x)
     viol = sqp._violation1(c)
-    ratio, xt, Jt, ct = sqp._trial(run, x, d, J, c, viol, predicted)
+    ratio, xt, Jt, ct = sqp._trial(run, x, d, J, viol, predicted)
     np.testing.assert_array_equal(xt, np.where(np.arange(P) % 2 == 0, run.ub, -0.1))
     assert Jt == pytest.approx(prob.objective_value(xt) / prob.objective_value(x), rel=1e-14)
     np.testing.assert_array_equal(ct, prob.constraints(xt))
@@ -594,33 +603,80 @@ def test_a_solve_started_at_a_kkt_point_takes_one_qp_and_evaluates_no_trial_poin
     np.testing.assert_array_equal(x, x_star)
 
 
-@pytest.mark.parametrize("elastic", [True, False])
+@pytest.mark.parametrize("case", ["elastic, cost up", "consistent, cost up", "elastic, cost down",
+                                  "elastic, rows violated"])
 def test_rows_that_hold_to_feas_tol_with_an_inconsistent_linearization_end_the_solve_where_its_step_raises_the_cost(
-        monkeypatch, elastic):
+        monkeypatch, case):
     """At the answer of a tight solve (its rows hold), a first QP that comes out inconsistent (its elastic form
     solved, injected) with a step that raises the model's cost: the solve ends at once, converged, at the start,
-    with no trial point (the elastic QP could only trade cost for violations below ``feas_tol``).  The same step
-    from a consistent QP is no such stop: it is tried."""
+    with no trial point (the elastic QP could only trade cost for violations below ``feas_tol``).  No such stop:
+    the same step from a consistent QP; an elastic step that lowers the cost; an elastic step from a start whose
+    rows are violated beyond ``feas_tol`` (``K = 0``)."""
     prob = _problem(0)
     _, x_star, _, _ = _run(prob, np.zeros(prob.pred.P), _settings())
     prob = _problem(0)
+    x0 = np.zeros(prob.pred.P) if case == "elastic, rows violated" else x_star
     real_qp = sqp._Run.qp
+    sign = -1.0 if case == "elastic, cost down" else 1.0
 
     def injected(run, x, g, B, c, A, active, correction=False):
         d, y, act, lin_viol = real_qp(run, x, g, B, c, A, active, correction)
-        run.elastic += elastic
-        up = 1e-3 * g / np.linalg.norm(g)  # along the gradient: the model's cost rises
-        assert -(g @ up + 0.5 * up @ (B @ up)) < 0.0
-        return up, y, act, lin_viol
+        run.elastic += case != "consistent, cost up"
+        step = sign * 1e-3 * g / np.linalg.norm(g)  # along the gradient: the model's cost rises (falls: against)
+        assert np.sign(-(g @ step + 0.5 * step @ (B @ step))) == -sign
+        return step, y, act, lin_viol
 
     monkeypatch.setattr(sqp._Run, "qp", injected)
-    status, x, best, info = _run(prob, x_star, _settings(sqp_tol=1e-6, sqp_maxiter=3))
-    assert status is None and float((-prob.constraints(x_star)).max(initial=0.0)) <= 1e-4
-    if elastic:
+    st = _settings(sqp_tol=1e-6, sqp_maxiter=3)
+    prob.select(x0, st.prune)
+    worst = float((-prob.constraints(x0)).max(initial=0.0))
+    violated = case == "elastic, rows violated"
+    assert (worst > 1e-2) == violated and (worst <= 1e-4) != violated
+    status, x, best, info = _run(prob, x0, st)
+    assert status is None
+    if case == "elastic, cost up":
         assert info["nit"] == 1 and info["n_eval_sqp"] == 1 and info["models"] == 1
         np.testing.assert_array_equal(x, x_star)
     else:
         assert info["nit"] > 1 and info["n_eval_sqp"] > 1
+
+
+def test_a_step_the_model_predicted_no_decrease_for_does_not_end_the_solve_however_it_rated(monkeypatch):
+    """The stop after a feasible step inside the trust region reads the model's error along it, ``|1 - ratio|
+    predicted``, which says nothing where the model predicted no decrease.  The penalty-only problem (no row)
+    with the first model's gradient reversed (injected) and the first QP's step along the true descent: the model
+    predicts an increase, the merit falls, the ratio is about +1e300 and the step is taken; the solve goes on."""
+    _, prob, _ = _pair(errors=np.zeros((2, 2)), separation=1.5, penalty=1e-3)
+    st = _settings(prune=0.05, sqp_tol=1e-6)
+    x0 = np.array([0.3, -0.2, 0.1, 0.05])
+    real_model, real_qp, calls = sqp._Run.model, sqp._Run.qp, []
+
+    def model(run, x):
+        g, B, A = real_model(run, x)
+        return (-g if not calls else g), B, A
+
+    def qp(run, x, g, B, c, A, active, correction=False):
+        out = real_qp(run, x, g, B, c, A, active, correction)
+        if calls:
+            return out
+        calls.append(1)
+        return (1e-2 * g / np.linalg.norm(g),) + out[1:]  # g is the reversed one: this is the true descent
+
+    monkeypatch.setattr(sqp._Run, "model", model)
+    monkeypatch.setattr(sqp._Run, "qp", qp)
+    rated = []
+    real_trial = sqp._trial
+
+    def trial(run, x, d, J, viol, predicted):
+        out = real_trial(run, x, d, J, viol, predicted)
+        rated.append((predicted, out[0]))
+        return out
+
+    monkeypatch.setattr(sqp, "_trial", trial)
+    status, x, best, info = _run(prob, x0, st)
+    assert prob.n_selected == 0 and status is None
+    assert rated[0][0] < 0.0 and rated[0][1] > 1e200  # predicted an increase, rated as a large decrease: taken
+    assert info["nit"] > 1 and info["models"] > 1
 
 
 _TICKS = {  # (seed, settings, warm start): the iterations these exercise
@@ -729,8 +785,9 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
     taken when its ratio is at least 1e-4, and a rejected step whose rows came out worse than linearized gets one
     correction: the QP again, warm-started with the step's working set, with the rows shifted by
     ``c(x + d) - A d``.  The selection is extended only at a point infeasible on the full set by more than
-    ``feas_tol`` and than on the selected rows; a step to such a point from a point known inside the full set is
-    withdrawn, and the QP solved again at that point with the rows added."""
+    ``feas_tol`` and than on the selected rows; a step to such a point from a point that a step taken found inside
+    the full set is withdrawn, and the QP solved again at that point, in the same radius, with the rows added
+    (from the start, whose rows were selected there, the step is kept: "extension inside a solve")."""
     seed, over, start = _STOPS[case]
     over = dict(over)
     prob, thin = _problem(seed), over.pop("thin", 1)
@@ -741,7 +798,7 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
     for solve in rec.solves:
         run, (x_out, converged) = solve["run"], solve["out"]
         iterations = _iterations(rec.events[solve["first_event"]:solve["last_event"]])
-        x_k, x_feasible = solve["x"], False  # x_k inside the full set (known after a step)
+        x_k, x_feasible = solve["x"], False  # x_k inside the full set: known after a step taken
         for k, it in enumerate(iterations):
             last, qp = k == len(iterations) - 1, it["qp"]
             np.testing.assert_array_equal(qp["x"], x_k)
@@ -787,7 +844,8 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                     assert left_out
                     stops.add("extended")
                 if left_out and x_feasible and rows_next != qp["keys"]:
-                    x_next = x_k  # withdrawn: the QP again at x_k, with the rows the step violated
+                    x_next = x_k  # withdrawn: the QP again at x_k, in the same radius, with the rows it violated
+                    assert r_next == qp["radius"]
                     stops.add("withdrawn")
                     n_withdrawn += 1
                 else:
@@ -810,8 +868,8 @@ def test_a_rejected_step_keeps_the_point_and_its_model_and_shrinks_the_radius(mo
     in the radius ``0.25 |d|_inf``, and the solve goes on to its KKT point."""
     real_trial, rated = sqp._trial, []
 
-    def first_rejected(run, x, d, J, c, viol, predicted):
-        out = real_trial(run, x, d, J, c, viol, predicted)
+    def first_rejected(run, x, d, J, viol, predicted):
+        out = real_trial(run, x, d, J, viol, predicted)
         rated.append(out[0])
         return ((-1.0,) + out[1:]) if len(rated) == 1 else out
 
@@ -950,8 +1008,8 @@ def test_a_small_step_rated_more_than_half_off_its_prediction_does_not_end_the_s
     ratios = []
     real_trial = sqp._trial
 
-    def trial(run, x, d, J, c, viol, predicted):
-        out = real_trial(run, x, d, J, c, viol, predicted)
+    def trial(run, x, d, J, viol, predicted):
+        out = real_trial(run, x, d, J, viol, predicted)
         ratios.append(out[0])
         return out
 

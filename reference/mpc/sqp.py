@@ -35,8 +35,8 @@ elastic step raises the cost; right after a feasible step that was small and as 
 the trust region with the model's error along it at most ``sqp_tol`` of the cost; or after ``sqp_maxiter`` QPs.
 Every accepted iterate is re-checked on the full constraint set (the selection is valid near the warm start
 only) and the selection extended where a left-out row is the most violated one (a step that left the full set
-that way from a point inside it is withdrawn, and the QP solved again there with the rows); the best feasible
-point is kept, and an answer infeasible on the full set is solved again on the extended selection, exactly as
+that way from an iterate found inside it is withdrawn, and the QP solved again there with the rows); the best
+feasible point is kept, and an answer infeasible on the full set is solved again on the extended selection, exactly as
 the SLSQP path of :class:`reference.mpc.controller.MPCController` does (:func:`minimize_sqp` has its
 ``_minimize`` contract).
 
@@ -329,12 +329,20 @@ def elastic_form(g, B, c, A, lo, hi, nu, sparse_form=False):
     return Be, ge, Ae, -c, *bounds
 
 
-def _trial(run, x, d, J, c, viol, predicted):
-    """Merit ratio of the step ``d`` (actual over predicted decrease) and its point's cost and rows."""
+def _trial(run, x, d, J, viol, predicted):
+    """Merit ratio of the step ``d`` from ``x`` (cost ``J``, l1 violation ``viol``): actual over predicted
+    decrease, ``-inf`` where the actual one is not a number; and the step's point, its cost and its rows."""
     xt = np.clip(x + d, -run.ub, run.ub)
     Jt, ct = run.value(xt)
     ratio = ((J + run.nu * viol) - (Jt + run.nu * _violation1(ct))) / max(predicted, 1e-300)
-    return ratio, xt, Jt, ct
+    return (-np.inf if np.isnan(ratio) else ratio), xt, Jt, ct
+
+
+def _reselect(run):
+    """After an extension of the selection: count it, and carry the working set over to the new rows."""
+    run.extended += 1
+    new = _row_keys(run.prob)
+    run.active, run.keys = _remap(new, run.keys, run.active), new
 
 
 def _solve_selected(run, x, info):
@@ -345,15 +353,17 @@ def _solve_selected(run, x, info):
     Alg. 18.3); a rejected step keeps the model of the last iterate and shrinks the radius.  Every accepted
     iterate is re-checked on the full set (Eqs. (23)-(25)); when a left-out row is the most violated one, the
     selection is extended there before the next QP (the selection is valid near the warm start only).  Where the
-    step started inside the full set, it is withdrawn: the next QP is solved at the same point, with a new model
-    (the added rows' Jacobian), a constraint-generation step that keeps the iterate inside the full set.
+    step started from an iterate a step taken found inside the full set, it is withdrawn instead (not from the
+    start: there the rows were selected, and withdrawing its first step gave more fallback ticks, D11): the next
+    QP is solved at the same point and radius, with a new model for the added rows' Jacobian (constraint
+    generation: the next step sees the rows this one violated).
     """
     st, prob = run.st, run.prob
     keys = _row_keys(prob)
     run.active = run.state.guess(keys, len(x)) if run.keys is None else _remap(keys, run.keys, run.active)
     run.keys = keys
     J, c = run.value(x)
-    model, x_feasible = None, False  # x inside the full set (known after a step)
+    model, x_feasible = None, False  # x inside the full set: known after a step
     for _ in range(st.sqp_maxiter):
         if model is None:
             model = run.model(x)
@@ -376,19 +386,20 @@ def _solve_selected(run, x, info):
             run.active = act
             return x, True
         predicted = decrease + run.nu * (viol - lin_viol)  # of the l1 merit J / J_0 + nu ||c^-||_1
-        ratio, xt, Jt, ct = _trial(run, x, d, J, c, viol, predicted)
+        ratio, xt, Jt, ct = _trial(run, x, d, J, viol, predicted)
         # no new model where the next step could gain little: this one was small and as the model predicted, or
-        # it ended inside the trust region (the model's minimizer) and the model erred along it by at most
-        # sqp_tol of the cost
+        # it ended inside the trust region (the model's minimizer) and the model erred along it, |predicted -
+        # actual|, by at most sqp_tol of the cost
         done = float((-ct).max(initial=0.0)) <= st.feas_tol and (
             (small and abs(ratio - 1.0) <= 0.5)
-            or (step < 0.99 * run.radius and abs(1.0 - ratio) * predicted <= st.sqp_tol * Jt))
+            or (predicted > 0.0 and step < 0.99 * run.radius and abs(1.0 - ratio) * predicted <= st.sqp_tol * Jt))
         if ratio < _ACCEPT and _violation1(ct) > lin_viol:
             run.soc += 1
             p, _, _, _ = run.qp(x, g, B, ct - A @ d, A, act, correction=True)
-            ratio_c, xc, Jc, cc = _trial(run, x, p, J, c, viol, predicted)
+            ratio_c, xc, Jc, cc = _trial(run, x, p, J, viol, predicted)
             if ratio_c > ratio:
                 ratio, xt, Jt, ct, done = ratio_c, xc, Jc, cc, False
+        radius = run.radius  # at the step (a withdrawn step leaves it)
         if ratio < _POOR:
             run.radius = _SHRINK * min(step, run.radius)  # a QP solver may overstep the box by its tolerance
         elif ratio > _GOOD and step >= 0.99 * run.radius:
@@ -400,14 +411,14 @@ def _solve_selected(run, x, info):
             continue
         v = prob.violation(xt)
         run.best.note(xt)
-        left_out = v > st.feas_tol and v > float((-ct).max(initial=0.0))  # the worst row at xt is not selected
-        if left_out and x_feasible and prob.extend_selection(xt, st.prune):
-            # the step left the full set through rows the QP did not see, from a point inside it: it is withdrawn,
-            # and the QP solved again at x with those rows (a new model: their Jacobian)
-            run.extended += 1
+        # the worst row at xt is not selected: the selection is extended there
+        extended = v > st.feas_tol and v > float((-ct).max(initial=0.0)) and prob.extend_selection(xt, st.prune)
+        if extended and x_feasible:
+            # the step left the full set through rows the QP did not see, from an iterate inside it: it is withdrawn,
+            # and the QP solved again at x, in the same radius, with those rows (a new model: their Jacobian)
             run.withdrawn += 1
-            new = _row_keys(prob)
-            run.active, run.keys = _remap(new, run.keys, run.active), new
+            run.radius = radius
+            _reselect(run)
             J, c = run.value(x)
             model = None
             continue
@@ -416,10 +427,8 @@ def _solve_selected(run, x, info):
         x_feasible = v <= st.feas_tol
         if done and x_feasible:
             return x, True
-        if left_out and prob.extend_selection(x, st.prune):
-            run.extended += 1
-            new = _row_keys(prob)
-            run.active, run.keys = _remap(new, run.keys, run.active), new
+        if extended:
+            _reselect(run)
             c = prob.constraints(x)
     return x, False
 
