@@ -757,6 +757,8 @@ def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_r
 
 _STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6), "hold"),
           "maxiter": (0, dict(sqp_maxiter=2, sqp_tol=1e-6), "zero"),
+          # a corrected step taken to a point inside the full set, and the solve going on
+          "correction inside the full set": (0, dict(gain_bound=6.0, sqp_tol=1e-6, sqp_radius=0.1), "hold"),
           "small step as predicted": (0, dict(sqp_tol=1e-2), "zero"),
           "small step as predicted, feasible start": (1, dict(sqp_tol=0.1), "hold"),
           "small step at the trust region": (0, dict(sqp_tol=0.1, sqp_radius=0.02), "hold"),
@@ -768,6 +770,7 @@ _STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6
 _STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"done"}, "small radius": {"maxiter"},
                "small gain bound": {"radius"}, "radius above the bound": {"radius"}, "corrections that help": {"kkt"},
                "extension inside a solve": {"extended", "done"}, "maxiter": {"maxiter"},
+               "correction inside the full set": {"kkt"},
                "small step as predicted": {"done"}, "small step as predicted, feasible start": {"done"},
                "small step at the trust region": {"done"},  # a step that reached the radius is no KKT point
                "extension of a selection": {"extended", "withdrawn", "done"}, "most violated row selected": {"kkt"},
@@ -860,6 +863,26 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                 np.testing.assert_array_equal(x_out, x_next)
             x_k = x_next
     assert stops == _STOP_KINDS[case] and info["withdrawn"] == n_withdrawn
+
+
+def test_a_trial_point_whose_cost_is_not_a_number_is_rated_minus_infinity_and_rejected(monkeypatch):
+    """The first trial point's cost reported as NaN (a non-finite prediction, injected): its ratio is ``-inf``,
+    the step is rejected (the next QP at the same point, in a radius ``0.25 |d|_inf``) and the solve goes on."""
+    real_value, calls = sqp._Run.value, []
+
+    def value(run, x):
+        J, c = real_value(run, x)
+        calls.append(1)
+        return (np.nan if len(calls) == 2 else J), c  # the start's, then the first trial point's
+
+    monkeypatch.setattr(sqp._Run, "value", value)
+    prob, st = _problem(0), _settings()
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, np.zeros(prob.pred.P))
+    first, second = _iterations(rec.events)[:2]
+    assert first["trials"][0]["ratio"] == -np.inf and first["soc_qp"] is None
+    np.testing.assert_array_equal(second["qp"]["x"], first["qp"]["x"])
+    assert second["qp"]["radius"] == 0.25 * float(np.abs(first["qp"]["d"]).max())
+    assert status is None and np.all(np.isfinite(x))
 
 
 def test_a_rejected_step_keeps_the_point_and_its_model_and_shrinks_the_radius(monkeypatch):
