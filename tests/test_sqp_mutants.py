@@ -26,6 +26,7 @@ import pytest
 
 from reference.exceptions import ParameterError, SolverError
 from reference.mpc import sqp
+from reference.mpc import predictor as predictor_module
 from reference.mpc import qp as qp_mod
 from reference.mpc.controller import _BestFeasible
 from test_mpc_controller_mutants import _pair
@@ -347,16 +348,26 @@ def test_the_qp_model_is_the_damped_gauss_newton_model_of_the_scaled_cost():
     assert run.models == 2
 
 
-def test_state_blocks_are_the_coupling_blocks_of_each_parameter_structure_computed_once():
-    """``SQPState.blocks`` answers :func:`coupling_blocks` of the predictor it is given (a different coupling
-    structure, a different answer) and computes them once per structure."""
-    state = sqp.SQPState("daqp")
-    coupled, alone = _problem(0).pred, _pair()[1].pred  # robots {0, 1} and {2}; the pair {0, 1}
-    for pred in (coupled, alone):
-        out = state.blocks(pred)
+def test_a_predictor_keeps_the_coupling_blocks_of_its_structure_and_gauss_newton_reads_them(monkeypatch):
+    """``Predictor.groups`` is :func:`coupling_blocks` of its structure (a different coupling structure, a
+    different answer), computed when it was built: the Gauss-Newton model reads it and computes no groups."""
+    coupled, alone = _problem(0), _pair()[1]  # robots {0, 1} and {2}; the pair {0, 1}
+    for prob in (coupled, alone):
+        pred = prob.pred
         want = sqp.coupling_blocks(pred)
-        assert [(r.tolist(), p.tolist()) for r, p in out] == [(r.tolist(), p.tolist()) for r, p in want]
-        assert state.blocks(pred) is out
+        assert [(r.tolist(), p.tolist()) for r, p in pred.groups] == [(r.tolist(), p.tolist()) for r, p in want]
+    assert len(coupled.pred.groups) == 2 and len(alone.pred.groups) == 1
+    x = np.full(coupled.pred.P, 0.1)
+    g_given, B_given = sqp.gauss_newton(coupled, x, coupled.pred.groups)
+
+    def no_groups(pred):
+        raise AssertionError("coupling_blocks called again")
+
+    monkeypatch.setattr(sqp, "coupling_blocks", no_groups)
+    monkeypatch.setattr(predictor_module, "coupling_blocks", no_groups)
+    g, B = sqp.gauss_newton(coupled, x)
+    np.testing.assert_array_equal(g, g_given)
+    np.testing.assert_array_equal(B, B_given)
 
 
 # ----------------------------------------------------------------------------- what a tick reports and carries

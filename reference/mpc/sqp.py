@@ -133,10 +133,6 @@ class SQPState:
         self.warm = bool(warm)
         self.next_active = frozenset()  # keys, in the next tick's labels
 
-    def blocks(self, pred):
-        """:func:`coupling_blocks` of ``pred`` (Eq. (14)): the predictor's, computed once when it was built."""
-        return pred.groups
-
     def guess(self, keys, n_vars):
         """Working set (free bounds, then -1 on the rows expected active) from the previous tick (Remark 1)."""
         if not self.warm:
@@ -170,7 +166,8 @@ def gauss_newton(prob, x, blocks=None):
     x : ndarray, shape (P,)
         Scaled gains.
     blocks : list, optional
-        :func:`coupling_blocks` of ``prob.pred`` (computed when left out).
+        Groups of ``(robots, parameters)`` (:func:`coupling_blocks`); left out, ``prob.pred.groups``, those of the
+        predictor's structure, computed when it was built.
 
     Returns
     -------
@@ -182,8 +179,8 @@ def gauss_newton(prob, x, blocks=None):
     """
     prob.evaluate(x)  # with the sensitivities
     pred = prob.prediction(x)  # E and S = dE / dtheta of Eq. (22), (H + 1, N, 2[, P])
-    H, P = prob.pred.H, prob.pred.P
-    blocks = coupling_blocks(prob.pred) if blocks is None else blocks
+    P = prob.pred.P
+    blocks = prob.pred.groups if blocks is None else blocks
     rw = np.sqrt(prob.tick_weights)
     wk = np.asarray(prob.w_gain, float)
     s = prob.scale
@@ -217,7 +214,6 @@ class _Run:
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
         self.radius = settings.sqp_radius
-        self.blocks = state.blocks(prob.pred)
         self.active = self.keys = self.x = self.elastic_active = self.elastic_keys = None
 
     def value(self, x):
@@ -230,7 +226,7 @@ class _Run:
     def model(self, x):
         """Scaled gradient, regularized Gauss-Newton Hessian and selected-row Jacobian at ``x`` (sensitivities)."""
         self.models += 1
-        g, B = gauss_newton(self.prob, x, self.blocks)
+        g, B = gauss_newton(self.prob, x)
         g, B = g * self.jscale, B * self.jscale
         B[np.diag_indices(len(x))] += self.st.sqp_reg * max(float(B.diagonal().max(initial=0.0)), 1.0)
         return g, B, self.prob.constraints_jac(x)
