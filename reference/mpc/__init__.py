@@ -15,7 +15,8 @@ Eq. (13).  The package follows the paper's seams:
 * :mod:`~reference.mpc.predictor` -- Eq. (22) / Remark 1: the prediction and its sensitivities;
 * :mod:`~reference.mpc.problem` -- Eqs. (21), (23)-(25): one problem instance (constraint rows from
   :mod:`reference.constraints`);
-* :mod:`~reference.mpc.sqp` -- a Gauss-Newton SQP on the same problem (``[mpc] solver = "sqp"``), beside SLSQP;
+* :mod:`~reference.mpc.sqp` -- a Gauss-Newton SQP on the same problem (``[mpc] solver = "sqp"``), beside SLSQP
+  (its QP subproblem in :mod:`~reference.mpc.subproblem`, the QP solvers in :mod:`~reference.mpc.qp`);
 * :mod:`~reference.mpc.controller` -- Theorem 1: the receding-horizon loop.
 """
 
