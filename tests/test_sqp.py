@@ -18,7 +18,7 @@ from scipy.optimize import minimize
 from reference import ParameterError, ScenarioError
 from reference.error_dynamics import zoh_discretize
 from reference.mpc import MPCProblem, Predictor, resolve_settings
-from reference.mpc import sqp
+from reference.mpc import sqp, subproblem
 from reference.mpc.controller import _BestFeasible
 
 pytest.importorskip("daqp")
@@ -95,11 +95,41 @@ def test_coupling_blocks_are_the_groups_the_gains_connect_and_the_hessian_is_blo
     prob = _problem(0)  # robots 0 and 1 coupled, robot 2 alone
     x = np.random.default_rng(0).normal(scale=0.3, size=prob.pred.P)
     whole = [(np.arange(3), np.arange(prob.pred.P))]
-    g1, B1 = sqp.gauss_newton(prob, x)
-    g2, B2 = sqp.gauss_newton(prob, x, whole)
     assert len(sqp.coupling_blocks(prob.pred)) == 2
-    np.testing.assert_allclose(B1, B2, rtol=1e-12, atol=1e-15 * np.abs(B2).max())
-    np.testing.assert_allclose(g1, g2, rtol=1e-12, atol=1e-15 * np.abs(g2).max())
+    g0, B0 = sqp.gauss_newton(prob, x)  # small: all of S in one product
+    g1, B1 = sqp.gauss_newton(prob, x, prob.pred.groups)  # per group
+    g2, B2 = sqp.gauss_newton(prob, x, whole)  # one group of everything, indexed
+    for g, B in ((g1, B1), (g2, B2)):
+        np.testing.assert_allclose(B0, B, rtol=1e-12, atol=1e-15 * np.abs(B).max())
+        np.testing.assert_allclose(g0, g, rtol=1e-12, atol=1e-15 * np.abs(g).max())
+    i, j = np.ix_(prob.pred.groups[0][1], prob.pred.groups[1][1])
+    assert np.all(B1[i, j] == 0.0) and np.abs(B0[i, j]).max() <= 1e-15 * np.abs(B0).max()
+
+
+def test_gauss_newton_takes_the_groups_above_gn_dense_max_and_all_of_s_at_or_below_it(monkeypatch):
+    """Left without ``blocks``, one product of all of ``S`` up to :data:`GN_DENSE_MAX` entries (the predictor's
+    groups are not read), per coupling group above it; the same model either way."""
+    prob = _problem(1)
+    x = np.random.default_rng(1).normal(scale=0.3, size=prob.pred.P)
+    size = prob.prediction(x).S.size
+    grouped = sqp.gauss_newton(prob, x, prob.pred.groups)
+    read = []
+
+    class Groups(list):
+        def __iter__(self):
+            read.append(True)
+            return super().__iter__()
+
+    monkeypatch.setattr(prob.pred, "groups", Groups(prob.pred.groups))
+    monkeypatch.setattr(subproblem, "GN_DENSE_MAX", size)
+    at = sqp.gauss_newton(prob, x)
+    assert not read
+    monkeypatch.setattr(subproblem, "GN_DENSE_MAX", size - 1)
+    above = sqp.gauss_newton(prob, x)
+    assert read
+    for a, b, c in zip(at, above, grouped):
+        np.testing.assert_array_equal(b, c)
+        np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-15 * np.abs(c).max())
 
 
 # ----------------------------------------------------------------------------- oracles

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from reference.exceptions import ParameterError, SolverError
-from reference.mpc import sqp
+from reference.mpc import sqp, subproblem
 from reference.mpc import predictor as predictor_module
 from reference.mpc import qp as qp_mod
 from reference.mpc.controller import _BestFeasible
@@ -365,6 +365,7 @@ def test_a_predictor_keeps_the_coupling_blocks_of_its_structure_and_gauss_newton
 
     monkeypatch.setattr(sqp, "coupling_blocks", no_groups)
     monkeypatch.setattr(predictor_module, "coupling_blocks", no_groups)
+    monkeypatch.setattr(subproblem, "GN_DENSE_MAX", 0)  # the path of the groups, as for a large formation
     g, B = sqp.gauss_newton(coupled, x)
     np.testing.assert_array_equal(g, g_given)
     np.testing.assert_array_equal(B, B_given)

@@ -16,7 +16,12 @@ from scipy import sparse
 
 from .qp import _INF, load_qp_solver, load_sparse_solver
 
-__all__ = ["SQPState", "gauss_newton", "elastic_form"]
+__all__ = ["SQPState", "gauss_newton", "elastic_form", "GN_DENSE_MAX"]
+
+#: :func:`gauss_newton` forms ``S^T S`` in one product up to this many sensitivity entries ``(H + 1) N 2 P``, and per
+#: coupling group above it (paper scenario, 18150 entries: 40 against 70 us; formations N = 5, 42350: 75 against
+#: 110 us; N = 10, 145200-193600: 264-356 against 211-271 us; ``benchmarks/README.md``, 2026-12-24).
+GN_DENSE_MAX = 65536
 
 # Curvature on the slacks of the elastic QP [J_0 per m^2]: makes its Hessian positive definite (DAQP needs it;
 # at 1e-8 DAQP cycled on captured problems, 1e-6..1e-2 all gave the same step to 1e-9 m).
@@ -101,8 +106,10 @@ def gauss_newton(prob, x, blocks=None):
     x : ndarray, shape (P,)
         Scaled gains.
     blocks : list, optional
-        Groups of ``(robots, parameters)`` (:func:`~reference.mpc.predictor.coupling_blocks`); left out, ``prob.pred.groups``, those of the
-        predictor's structure, computed when it was built.
+        Groups of ``(robots, parameters)`` (:func:`~reference.mpc.predictor.coupling_blocks`), each a block of
+        ``B``.  Left out: ``prob.pred.groups``, those of the predictor's structure (computed when it was built),
+        or, for sensitivities of at most :data:`GN_DENSE_MAX` entries, all of ``S`` at once (its zeros across
+        the groups cost less to multiply than to index out).
 
     Returns
     -------
@@ -115,17 +122,21 @@ def gauss_newton(prob, x, blocks=None):
     prob.evaluate(x)  # with the sensitivities
     pred = prob.prediction(x)  # E and S = dE / dtheta of Eq. (22), (H + 1, N, 2[, P])
     P = prob.pred.P
-    blocks = prob.pred.groups if blocks is None else blocks
     rw = np.sqrt(prob.tick_weights)
     wk = np.asarray(prob.w_gain, float)
     s = prob.scale
     g = 2.0 * s * s * wk * x
-    B = np.zeros((P, P))
-    for robots, params in blocks:
-        Sw = (pred.S[:, robots][..., params] * rw[:, None, None, None]).reshape(-1, len(params))
-        Ew = (pred.E[:, robots] * rw[:, None, None]).reshape(-1)
-        g[params] += 2.0 * s * (Sw.T @ Ew)
-        B[np.ix_(params, params)] = Sw.T @ Sw
+    if blocks is None and pred.S.size <= GN_DENSE_MAX:
+        Sw = (pred.S * rw[:, None, None, None]).reshape(-1, P)
+        g += 2.0 * s * (Sw.T @ (pred.E * rw[:, None, None]).reshape(-1))
+        B = Sw.T @ Sw
+    else:
+        B = np.zeros((P, P))
+        for robots, params in prob.pred.groups if blocks is None else blocks:
+            Sw = (pred.S[:, robots][..., params] * rw[:, None, None, None]).reshape(-1, len(params))
+            Ew = (pred.E[:, robots] * rw[:, None, None]).reshape(-1)
+            g[params] += 2.0 * s * (Sw.T @ Ew)
+            B[np.ix_(params, params)] = Sw.T @ Sw
     B[np.diag_indices(P)] += wk
     return g, 2.0 * s * s * B
 
