@@ -115,6 +115,41 @@ def test_remark1_sensitivities_match_finite_differences(seed, method):
     np.testing.assert_allclose(S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
 
 
+@pytest.mark.parametrize("method", METHODS)
+@given(seed=st.integers(0, 10_000), mm=st.integers(0, 4), tau=st.sampled_from([0.005, 0.025]))
+@settings(max_examples=10)
+def test_remark1_second_order_is_the_weighted_derivative_of_the_sensitivities(seed, mm, tau, method):
+    """``Prediction.second_order(lam)[p, q] = sum_t lam[t] . dS_q[t] / dtheta_p`` (central differences of the
+    sensitivities, which are exact to rounding here: E is affine in each single theta_p, so S_q is too), for both
+    methods, with diagonal and coupling gains over several blocks."""
+    rng = np.random.default_rng(seed)
+    n, H = 3, 24
+    pr, model, _ = _predictor(n, H, 7, tau, mm, method=method)
+    theta = rng.normal(scale=4.0, size=pr.P)
+    E_hist = rng.normal(size=(mm + 1, n, 2))
+    u_hist = rng.normal(size=(model.m + 1, n, 2))
+    lam = rng.normal(size=(H + 1, n, 2))
+    M = pr.run(theta, E_hist, u_hist).second_order(lam)
+    np.testing.assert_allclose(M, M.T, atol=1e-12)
+    h = 1e-5
+    fd = np.empty((pr.P, pr.P))
+    for p in range(pr.P):
+        tp, tm = theta.copy(), theta.copy()
+        tp[p] += h
+        tm[p] -= h
+        dS = (pr.run(tp, E_hist, u_hist).S - pr.run(tm, E_hist, u_hist).S) / (2 * h)
+        fd[p] = np.einsum("tnk,tnkq->q", lam[1:], dS[1:])  # tick 0 is the history's: no gain moves it
+    np.testing.assert_allclose(M, fd, atol=1e-6 * (1 + np.abs(fd).max()))
+    assert np.abs(fd).max() > 1e-3  # the gains' products make E non-affine jointly: the term is there to check
+
+
+def test_second_order_refuses_weights_of_the_wrong_shape():
+    pr, model, _ = _predictor(2, 6, 3, 0.025, 1)
+    out = pr.run(np.zeros(pr.P), np.zeros((2, 2, 2)), np.zeros((model.m + 1, 2, 2)))
+    with pytest.raises(ParameterError, match=r"lam: expected shape \(7, 2, 2\)"):
+        out.second_order(np.zeros((6, 2, 2)))
+
+
 def _methods_agree_with_predict_and_finite_differences(model, mm, bt, params, seed=0):
     """Both methods: E and U are error_dynamics.predict's, the sensitivities agree with each other and with central
     differences of E (E is affine in each single theta_p)."""

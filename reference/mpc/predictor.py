@@ -124,6 +124,50 @@ class Prediction:
             self._S = self._predictor._sensitivities(self._work)
         return self._S
 
+    def second_order(self, lam):
+        """``sum_t lam[t] . d^2 E[t] / d theta^2`` (P, P): the second derivatives of Eq. (22) a Hessian needs.
+
+        The recursion is ``L(theta) E = r(theta)`` with ``L`` unit lower triangular and both linear in ``theta``, so
+        ``d^2 E / d theta_p d theta_q = L^{-1} (R_p(S_q) + R_q(S_p))``, where ``R_p(X)`` is the direct term of
+        :class:`Predictor` with ``X`` in place of ``E``; against ``lam`` that is ``mu . (R_p(S_q) + R_q(S_p))``
+        with the adjoint ``mu = L^{-T} lam``: one transposed banded solve, whatever ``P`` (a chunked predictor's
+        prediction is repeated by its banded twin for it).  With ``lam[t] = w_t E[t]`` it is the half of the
+        cost's exact Hessian that the Gauss-Newton model leaves out (:func:`reference.mpc.subproblem.gauss_newton`).
+
+        Parameters
+        ----------
+        lam : ndarray, shape (H + 1, N, 2)
+            Weights of the errors at ticks ``0..H`` (tick 0 is fixed by the history and does not count).
+
+        Returns
+        -------
+        ndarray, shape (P, P)
+            Symmetric.
+        """
+        pred, S = self._predictor, self.S
+        work = self._work
+        if pred.method != "banded":
+            twin = pred._banded_twin()
+            work = twin.run(*self._work)._work
+        ab = work[0]
+        n, H, P, m, mm = pred.n, pred.H, pred.P, pred.m, pred.mm
+        lam = np.asarray(lam, float)
+        if lam.shape != (H + 1, n, 2):
+            raise ParameterError(f"lam: expected shape {(H + 1, n, 2)}, got {lam.shape}")
+        mu = _tb_solve(ab, np.ascontiguousarray(lam[1:].reshape(H * n, 2)), trans="T").reshape(H, n, 2)
+        # the adjoint where each input acts: the input of tick k enters rows k + 1 + m (G_0) and k + 2 + m (G_1)
+        mu_in = np.zeros((H, n, 2))
+        mu_in[: max(H - m, 0)] += pred.model.G0[None, :, None] * mu[m:]
+        mu_in[: max(H - m - 1, 0)] += pred.model.G1[None, :, None] * mu[m + 1 :]
+        M = np.zeros((P, P))
+        Sd = S[: max(H - mm, 0)]  # S at tick k - m_meas, which the input of tick k = m_meas..H-1 uses
+        for j in range(n):  # the parameters K_b[i, j] multiply robot j's error
+            ps = np.flatnonzero(pred.p_col == j)
+            if len(ps) and len(Sd):
+                nu = mu_in[mm:, pred.p_row[ps], :] * pred.mask[mm:, ps, None]  # (H - mm, |ps|, 2)
+                M[ps] = nu.transpose(1, 0, 2).reshape(len(ps), -1) @ Sd[:, j].reshape(-1, P)
+        return M + M.T
+
 
 class Predictor:
     """Predicted errors of the sampled delay loop and their sensitivities to the gains (Eq. (22), Remark 1).
@@ -194,6 +238,7 @@ class Predictor:
             raise ParameterError(f"steps: expected a horizon of at least 1 tick, got {H}")
         self.method = method
         self.groups = coupling_blocks(self)  # (robots, parameters) of each coupling group (Eq. (14))
+        self._twin = None  # the banded predictor of this structure, for a chunked one's second derivatives
         if method == "banded":
             self._init_banded()
         else:
@@ -241,6 +286,12 @@ class Predictor:
             return Prediction(self, Efull[self.mm :], Kt @ Efull[: self.H], (theta, E_hist, u_hist))
         E, U, work = self._banded_errors(theta, E_hist, u_hist)
         return Prediction(self, E, U, work)
+
+    def _banded_twin(self):
+        """The banded :class:`Predictor` of this structure (for :meth:`Prediction.second_order`), built once."""
+        if self._twin is None:
+            self._twin = Predictor(self.model, self.mm, self.H, self.bt, self.params, method="banded")
+        return self._twin
 
     def _sensitivities(self, work):
         """``dE[0..H] / d theta`` (H + 1, N, 2, P) from the ``work`` of :meth:`run` (Eq. (22), Remark 1)."""
@@ -406,9 +457,10 @@ class Predictor:
         return Z[:, :, :, 0], S, Kt
 
 
-def _tb_solve(ab, b):
-    """Solve ``A x = b``, ``A`` unit lower triangular in LAPACK band storage ``ab`` (Remark 1 predictor)."""
-    x, info = dtbtrs(ab, b, uplo="L", diag="U")
+def _tb_solve(ab, b, trans="N"):
+    """Solve ``A x = b`` (``A^T x = b`` with ``trans="T"``), ``A`` unit lower triangular in LAPACK band storage
+    ``ab`` (Remark 1 predictor)."""
+    x, info = dtbtrs(ab, b, uplo="L", trans=trans, diag="U")
     if info != 0:
         raise SolverError(f"banded triangular solve (LAPACK dtbtrs): expected info = 0, got {info}")
     return x
