@@ -85,6 +85,20 @@ def test_gauss_newton_is_twice_the_gram_matrix_of_the_weighted_residuals(seed):
     np.testing.assert_allclose(B, 2 * Jr.T @ Jr, rtol=1e-5, atol=1e-7 * np.abs(B).max())
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_cost_hessian_is_the_derivative_of_the_gradient_and_more_than_gauss_newton(seed):
+    """``cost_hessian`` = central differences of :meth:`MPCProblem.gradient` (exact to rounding: the gradient is a
+    polynomial in x); it differs from the Gauss-Newton ``B`` by the second derivatives of E."""
+    prob = _problem(seed)
+    x = np.random.default_rng(seed).normal(scale=0.3, size=prob.pred.P)
+    h = 1e-6
+    fd = np.stack([(prob.gradient(x + h * e) - prob.gradient(x - h * e)) / (2 * h) for e in np.eye(len(x))], axis=1)
+    H = subproblem.cost_hessian(prob, x)
+    np.testing.assert_allclose(H, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    _, B = sqp.gauss_newton(prob, x)
+    assert np.abs(H - B).max() > 1e-3 * np.abs(B).max()
+
+
 def test_coupling_blocks_are_the_groups_the_gains_connect_and_the_hessian_is_block_diagonal():
     """Robots joined by some ``k_ij`` (Eq. (14)) form one group; the full Gram matrix vanishes across groups."""
     model = zoh_discretize(-10.0, 0.01, 0.025, 6)

@@ -16,7 +16,7 @@ from scipy import sparse
 
 from .qp import _INF, load_qp_solver, load_sparse_solver
 
-__all__ = ["SQPState", "gauss_newton", "elastic_form", "GN_DENSE_MAX"]
+__all__ = ["SQPState", "gauss_newton", "cost_hessian", "elastic_form", "GN_DENSE_MAX"]
 
 #: :func:`gauss_newton` forms ``S^T S`` in one product up to this many sensitivity entries ``(H + 1) N 2 P``, and per
 #: coupling group above it (paper scenario, 18150 entries: 40 against 70 us; formations N = 5, 42350: 75 against
@@ -139,6 +139,22 @@ def gauss_newton(prob, x, blocks=None):
             B[np.ix_(params, params)] = Sw.T @ Sw
     B[np.diag_indices(P)] += wk
     return g, 2.0 * s * s * B
+
+
+def cost_hessian(prob, x):
+    """The exact Hessian of the cost of Eq. (21) in the scaled gains: :func:`gauss_newton`'s ``B`` plus the part
+    it leaves out, ``2 s^2 sum_n w_n E[n] . d^2 E[n] / d theta^2`` (:meth:`~reference.mpc.predictor.Prediction.
+    second_order`, one adjoint solve).  For measurements of the Gauss-Newton model (``benchmarks/sqp_hessian.py``);
+    the SQP itself uses :func:`gauss_newton`.
+
+    Returns
+    -------
+    ndarray, shape (P, P)
+        Symmetric, and indefinite where the errors are large against their sensitivities.
+    """
+    _, B = gauss_newton(prob, x)
+    pred = prob.prediction(x)
+    return B + 2.0 * prob.scale**2 * pred.second_order(prob.tick_weights[:, None, None] * pred.E)
 
 
 def elastic_form(g, B, c, A, lo, hi, nu, sparse_form=False):
