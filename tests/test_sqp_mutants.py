@@ -772,6 +772,8 @@ _STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6
           # a corrected step taken to a point inside the full set, and the solve going on
           "correction inside the full set": (0, dict(gain_bound=6.0, sqp_tol=1e-6, sqp_radius=0.1), "hold"),
           "small step as predicted": (0, dict(sqp_tol=1e-2), "zero"),
+          # the last step taken is a correction, ended inside the radius as the model predicted
+          "done after a correction": (0, dict(gain_bound=4.0, sqp_radius=0.1, sqp_tol=1e-3), "hold"),
           "small step as predicted, feasible start": (1, dict(sqp_tol=0.1), "hold"),
           "small step at the trust region": (0, dict(sqp_tol=0.1, sqp_radius=0.02), "hold"),
           "extension of a selection": (0, dict(prune=0.03, sqp_tol=1e-6), "hold"),  # three rows selected at first
@@ -783,7 +785,7 @@ _STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"done"}, "small r
                "small gain bound": {"radius"}, "radius above the bound": {"radius"}, "corrections that help": {"kkt"},
                "extension inside a solve": {"extended", "done"}, "maxiter": {"maxiter"},
                "correction inside the full set": {"kkt"},
-               "small step as predicted": {"done"}, "small step as predicted, feasible start": {"done"},
+               "small step as predicted": {"done"}, "done after a correction": {"done", "done after a correction"}, "small step as predicted, feasible start": {"done"},
                "small step at the trust region": {"done"},  # a step that reached the radius is no KKT point
                "extension of a selection": {"extended", "withdrawn", "done"}, "most violated row selected": {"kkt"},
                "most violated row selected, thinned": {"kkt"}}
@@ -839,10 +841,17 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                 np.testing.assert_allclose(it["soc_qp"]["c"], main["ct"] - qp["A"] @ d, rtol=1e-12, atol=1e-15)
                 np.testing.assert_array_equal(it["soc_qp"]["active"], qp["act"])
             ratio, xt, corrected = _ratio_and_point(it)
-            interior = (step < 0.99 * qp["radius"]
-                        and abs(1.0 - main["ratio"]) * main["predicted"] <= st.sqp_tol * main["Jt"])
-            done = ((small and abs(main["ratio"] - 1.0) <= 0.5 or interior)
-                    and float((-main["ct"]).max(initial=0.0)) <= st.feas_tol and not corrected)
+            taken = it["trials"][1] if corrected else main
+
+            def interior(t):  # the step taken ended inside the radius, as the model predicted to sqp_tol of J_t
+                return (main["predicted"] > 0.0 and float(np.abs(t["d"]).max()) < 0.99 * qp["radius"]
+                        and abs(1.0 - t["ratio"]) * main["predicted"] <= st.sqp_tol * t["Jt"])
+
+            # a corrected step is judged by its own length and ratio (the "small" rule is the QP step's)
+            done = float((-taken["ct"]).max(initial=0.0)) <= st.feas_tol and (
+                interior(taken) or (not corrected and small and abs(main["ratio"] - 1.0) <= 0.5))
+            if done and corrected:
+                stops.add("done after a correction")
             r_next = iterations[k + 1]["qp"]["radius"] if not last else run.radius
             if ratio < 1e-4:
                 x_next = x_k

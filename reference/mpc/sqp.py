@@ -197,6 +197,20 @@ def _reselect(run):
     run.active, run.keys = _remap(new, run.keys, run.active), new
 
 
+def _holds(run, c):
+    """The rows ``c`` hold to ``feas_tol``."""
+    return float((-c).max(initial=0.0)) <= run.st.feas_tol
+
+
+def _done(run, ct, predicted, step, ratio, Jt):
+    """No new model after the step taken (of length ``step``, to rows ``ct``): it ended inside the trust region (at
+    the model's minimizer, or, corrected, at its image on the curved rows) where the rows hold, and the model erred
+    along it, ``|predicted - actual|``, by at most ``sqp_tol`` of the cost: the next step could gain little.  (The
+    caller adds the other case: a small step rated within 0.5 of 1.)"""
+    return (_holds(run, ct) and predicted > 0.0 and step < 0.99 * run.radius
+            and abs(1.0 - ratio) * predicted <= run.st.sqp_tol * Jt)
+
+
 def _solve_selected(run, x, info):
     """Trust-region SQP iterations on the current selection from ``x``; returns ``(x, converged)``.
 
@@ -239,18 +253,14 @@ def _solve_selected(run, x, info):
             return x, True
         predicted = decrease + run.nu * (viol - lin_viol)  # of the l1 merit J / J_0 + nu ||c^-||_1
         ratio, xt, Jt, ct = _trial(run, x, d, J, viol, predicted)
-        # no new model where the next step could gain little: this one was small and as the model predicted, or
-        # it ended inside the trust region (the model's minimizer) and the model erred along it, |predicted -
-        # actual|, by at most sqp_tol of the cost
-        done = float((-ct).max(initial=0.0)) <= st.feas_tol and (
-            (small and abs(ratio - 1.0) <= 0.5)
-            or (predicted > 0.0 and step < 0.99 * run.radius and abs(1.0 - ratio) * predicted <= st.sqp_tol * Jt))
+        done = _done(run, ct, predicted, step, ratio, Jt) or (small and abs(ratio - 1.0) <= 0.5 and _holds(run, ct))
         if ratio < _ACCEPT and _violation1(ct) > lin_viol:
             run.soc += 1
             p, _, _, _ = run.qp(x, g, B, ct - A @ d, A, act, correction=True)
             ratio_c, xc, Jc, cc = _trial(run, x, p, J, viol, predicted)
             if ratio_c > ratio:
-                ratio, xt, Jt, ct, done = ratio_c, xc, Jc, cc, False
+                ratio, xt, Jt, ct = ratio_c, xc, Jc, cc
+                done = _done(run, ct, predicted, float(np.abs(p).max(initial=0.0)), ratio, Jt)
         radius = run.radius  # at the step (a withdrawn step leaves it)
         if ratio < _POOR:
             run.radius = _SHRINK * min(step, run.radius)  # a QP solver may overstep the box by its tolerance
