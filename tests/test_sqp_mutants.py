@@ -408,7 +408,8 @@ class _Recorder:
         def qp(run, x, g, B, c, A, active, **kw):
             radius, soc, self.keys, n_elastic = run.radius, run.soc, list(run.keys), run.elastic
             out = real_qp(run, x, g, B, c, A, active, **kw)
-            self.events.append(dict(kind="qp", x=x.copy(), c=c.copy(), A=A.copy(), d=out[0].copy(),
+            self.events.append(dict(kind="qp", correction=kw.get("correction", False), x=x.copy(), c=c.copy(),
+                                    A=A.copy(), d=out[0].copy(),
                                     y=out[1].copy(), lin_viol=out[3], radius=radius, soc=soc, keys=self.keys,
                                     active=None if active is None else active.copy(), act=out[2].copy(),
                                     elastic=run.elastic > n_elastic, slack_weight=run.st.sqp_elastic))
@@ -702,29 +703,65 @@ _TICKS = {  # (seed, settings, warm start): the iterations these exercise
 
 
 def _iterations(events):
-    """The recorded ``events`` of one solve grouped by iteration: its model, QP, trials and correction."""
-    iterations, model, nu, main_trial_soc = [], None, 0.0, None
+    """The recorded ``events`` of one solve grouped by iteration: its model, QP, trials and corrections (the QPs
+    solved with ``correction=True``, each followed by its trial)."""
+    iterations, model, nu = [], None, 0.0
     for e in events:
         if e["kind"] == "model":
             model = e
-        elif e["kind"] == "qp" and main_trial_soc is not None and e["soc"] > main_trial_soc:  # a correction
-            iterations[-1]["soc_qp"], main_trial_soc = e, None
+        elif e["kind"] == "qp" and e["correction"]:
+            iterations[-1]["soc_qps"].append(e)
         elif e["kind"] == "qp":  # the iteration's QP: nu at least twice its multipliers, or its slack weight
             floor = e["slack_weight"] if e["elastic"] else 2.0 * float(e["y"].max(initial=0.0))
-            nu, main_trial_soc = max(nu, floor), None
-            iterations.append(dict(qp=e, g=model["g"], B=model["B"], nu=nu, trials=[], soc_qp=None))
+            nu = max(nu, floor)
+            iterations.append(dict(qp=e, g=model["g"], B=model["B"], nu=nu, trials=[], soc_qps=[]))
         else:
-            main_trial_soc = e["soc"] if not iterations[-1]["trials"] else None
             iterations[-1]["trials"].append(e)
     return iterations
 
 
 def _ratio_and_point(it):
-    """The ratio and point an iteration goes on with: its correction's when that rated better."""
-    main = it["trials"][0]
-    if it["soc_qp"] is not None and it["trials"][1]["ratio"] > main["ratio"]:
-        return it["trials"][1]["ratio"], it["trials"][1]["xt"], True
-    return main["ratio"], main["xt"], False
+    """The ratio and point an iteration goes on with, whether a correction's, and that trial: the best-rated
+    correction's (the first of equals) where it rated better than the step."""
+    main, taken = it["trials"][0], None
+    for t in it["trials"][1:]:
+        if taken is None or t["ratio"] > taken["ratio"]:
+            taken = t
+    if taken is not None and taken["ratio"] > main["ratio"]:
+        return taken["ratio"], taken["xt"], True, taken
+    return main["ratio"], main["xt"], False, main
+
+
+def _corrections_expected(it, st):
+    """The corrections an iteration gets, checked against the recorded ones, and their kind (None without): a first where the merit rejected the
+    step and its rows came out worse than linearized (the Maratos effect), or where the step rated below 0.75 from a
+    point holding its rows to one holding them, and a row the QP held at its linearized bound ended off it by more
+    than ``feas_tol``; a second where the first was rejected and its rows came out worse than linearized.  Each is
+    the QP with the step's working set and the rows shifted by ``c(x + s) - A s`` of the step ``s`` it corrects."""
+    qp, main = it["qp"], it["trials"][0]
+    P = len(qp["d"])
+    worse = float(np.maximum(-main["ct"], 0.0).sum()) > qp["lin_viol"]
+    on = qp["act"][P:] != 0
+    holds = float((-qp["c"]).max(initial=0.0)) <= st.feas_tol and float((-main["ct"]).max(initial=0.0)) <= st.feas_tol
+    off = holds and bool(on.any()) and float((main["ct"] - qp["c"] - qp["A"] @ qp["d"])[on].max()) > st.feas_tol
+    maratos, slid = main["ratio"] < 1e-4 and worse, main["ratio"] < 0.75 and off
+    assert len(it["soc_qps"]) == len(it["trials"]) - 1
+    if not (maratos or slid):
+        assert not it["soc_qps"]
+        return None
+    assert 1 <= len(it["soc_qps"]) <= 2
+    shifted = main
+    for k, (soc, rated) in enumerate(zip(it["soc_qps"], it["trials"][1:])):
+        s = qp["d"] if k == 0 else it["trials"][k]["d"]
+        np.testing.assert_allclose(soc["c"], shifted["ct"] - qp["A"] @ s, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(soc["active"], qp["act"])
+        np.testing.assert_array_equal(rated["d"], soc["d"])
+        assert rated["predicted"] == main["predicted"]
+        shifted = rated
+    c1 = it["trials"][1]
+    second = c1["ratio"] < 1e-4 and float(np.maximum(-c1["ct"], 0.0).sum()) > qp["lin_viol"]
+    assert len(it["soc_qps"]) == 1 + second
+    return ("maratos" if maratos else "slid off a row") + (", twice" if second else "")
 
 
 @pytest.mark.parametrize("case", list(_TICKS))
@@ -738,7 +775,14 @@ def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_r
     seed, over, start = _TICKS[case]
     prob, st = _problem(seed), _settings(**over)
     x0 = np.zeros(prob.pred.P) if start == "zero" else _hold(prob)
+    _check_ratings_and_radii(monkeypatch, prob, st, x0)
+
+
+def _check_ratings_and_radii(monkeypatch, prob, st, x0):
+    """The checks of :func:`test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_ratio` on
+    one tick; returns the kinds of corrections seen (:func:`_corrections_expected`)."""
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
+    kinds = set()
     ub = st.gain_bound / prob.scale
     iterations = _iterations(rec.events)
     assert len(iterations) == info["nit"]
@@ -755,9 +799,7 @@ def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_r
         d, g, B = qp["d"], it["g"], it["B"]
         want = -(g @ d + 0.5 * d @ (B @ d)) + it["nu"] * (main["viol"] - qp["lin_viol"])
         assert main["predicted"] == pytest.approx(want, rel=1e-12, abs=1e-15)
-        if it["soc_qp"] is not None:
-            assert len(trials) == 2 and trials[1]["predicted"] == main["predicted"]
-            np.testing.assert_array_equal(trials[1]["d"], it["soc_qp"]["d"])
+        kinds.add(_corrections_expected(it, st))
         ratio = _ratio_and_point(it)[0]
         if ratio < 0.25:  # of the step, or of the radius where the QP solver overstepped it by its tolerance
             assert r_next == 0.25 * min(step, r)
@@ -765,6 +807,7 @@ def test_steps_are_rated_against_the_l1_merit_model_and_the_radius_follows_the_r
             assert r_next == min(2.0 * r, 2.0 * ub)
         else:
             assert r_next == r
+    return kinds - {None}
 
 
 _STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6), "hold"),
@@ -810,6 +853,12 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
     prob, thin = _problem(seed), over.pop("thin", 1)
     prob.thin, st = thin, _settings(**over)
     x0 = np.zeros(prob.pred.P) if start == "zero" else _hold(prob)
+    assert _stops_of(monkeypatch, prob, st, x0) == _STOP_KINDS[case]
+
+
+def _stops_of(monkeypatch, prob, st, x0):
+    """The checks of :func:`test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_radius_or_maxiter`
+    on one tick; returns how its solves ended (and what they went through)."""
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
     stops, n_withdrawn = set(), 0
     for solve in rec.solves:
@@ -835,13 +884,8 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                 stops.add("inconsistent")
                 continue
             main = it["trials"][0]
-            worse = float(np.maximum(-main["ct"], 0.0).sum()) > qp["lin_viol"]
-            assert (it["soc_qp"] is not None) == (main["ratio"] < 1e-4 and worse)
-            if it["soc_qp"] is not None:
-                np.testing.assert_allclose(it["soc_qp"]["c"], main["ct"] - qp["A"] @ d, rtol=1e-12, atol=1e-15)
-                np.testing.assert_array_equal(it["soc_qp"]["active"], qp["act"])
-            ratio, xt, corrected = _ratio_and_point(it)
-            taken = it["trials"][1] if corrected else main
+            _corrections_expected(it, st)
+            ratio, xt, corrected, taken = _ratio_and_point(it)
 
             def interior(t):  # the step taken ended inside the radius, as the model predicted to sqp_tol of J_t
                 return (main["predicted"] > 0.0 and float(np.abs(t["d"]).max()) < 0.99 * qp["radius"]
@@ -861,8 +905,7 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
                     stops.add("radius")
             else:
                 v = prob.violation(xt)
-                chosen = it["trials"][1] if corrected else main
-                left_out = v > st.feas_tol and v > float((-chosen["ct"]).max(initial=0.0))
+                left_out = v > st.feas_tol and v > float((-taken["ct"]).max(initial=0.0))
                 rows_next = run.keys if last else iterations[k + 1]["qp"]["keys"]
                 if rows_next != qp["keys"]:  # the selection was extended
                     assert left_out
@@ -883,7 +926,110 @@ def test_a_solve_stops_at_a_kkt_point_a_well_predicted_small_step_a_collapsed_ra
             if last:
                 np.testing.assert_array_equal(x_out, x_next)
             x_k = x_next
-    assert stops == _STOP_KINDS[case] and info["withdrawn"] == n_withdrawn
+    assert info["withdrawn"] == n_withdrawn
+    return stops
+
+
+@pytest.fixture(scope="module")
+def paper_tick_302():
+    """The problem of the paper scenario's tick 302 in the SQP's closed loop, as its solve received it (two ticks
+    after the first detection; its first step slides along the tangent of a pair's circle, Eq. (24))."""
+    from reference.assemble import run_scenario
+    from reference.mpc import MPCController
+    from reference.scenario import load_scenario
+
+    scenario = load_scenario("validation/scenarios/paper.toml")
+    ctrl = MPCController.from_scenario(scenario, "corrected", solver="sqp")
+    solve, step, now, kept = ctrl._solve, ctrl.step, {}, {}
+
+    def solve_kept(prob, x0, zero, t0, gamma):
+        if now.get("tick") == 302:
+            kept.update(prob=prob, x0=np.array(x0, float))
+        return solve(prob, x0, zero, t0, gamma)
+
+    def step_noted(obs):
+        now["tick"] = obs.tick
+        return step(obs)
+
+    ctrl._solve, ctrl.step = solve_kept, step_noted
+    run_scenario(scenario, ctrl, duration=3.035)
+    return kept["prob"], kept["x0"], ctrl.settings
+
+
+def test_a_step_that_slid_off_a_curved_row_is_corrected_as_its_rating_says(monkeypatch, paper_tick_302):
+    """The paper scenario's tick 302 (corrected MPC, its own settings): a step rated below 0.75 from a point holding
+    its rows to one holding them, with a row the QP held at its linearized bound ending off it, gets a correction,
+    and every iteration's ratings, corrections, radius and stop follow the rules of the two tests above."""
+    prob, x0, st = paper_tick_302
+    kinds = _check_ratings_and_radii(monkeypatch, prob, st, x0)
+    assert "slid off a row" in kinds
+    monkeypatch.undo()
+    assert _stops_of(monkeypatch, prob, st, x0) == {"done", "done after a correction"}
+
+
+def test_off_bound_is_a_row_held_at_its_linearized_bound_ending_off_it_between_points_that_hold_the_rows():
+    """``_off_bound``: ``x`` holds its rows (``c >= -feas_tol``), so does the trial (``ct``), and a row active in
+    the QP's working set ends above its linearization ``c + A d`` by more than ``feas_tol``; a free row does not
+    count, nor a row off by ``feas_tol`` or less."""
+    run = SimpleNamespace(st=SimpleNamespace(feas_tol=1e-4))
+    A, d = np.eye(2), np.zeros(2)
+    act = np.array([0, 0, -1, 0], np.int8)  # two gains free, row 0 active, row 1 free
+    c = np.array([0.0, 0.5])
+    assert sqp._off_bound(run, c, d, A, act, np.array([2e-4, 0.5]))
+    assert not sqp._off_bound(run, c, d, A, act, np.array([1e-4, 0.5]))  # off by feas_tol exactly
+    assert not sqp._off_bound(run, c, d, A, act, np.array([0.0, 0.9]))  # only the free row moved off
+    assert not sqp._off_bound(run, c, d, A, np.zeros(4, np.int8), np.array([2e-4, 0.5]))  # no row active
+    assert not sqp._off_bound(run, np.array([-2e-4, 0.5]), d, A, act, np.array([2e-4, 0.5]))  # x violates
+    assert not sqp._off_bound(run, c, d, A, act, np.array([2e-4, -2e-4]))  # the trial violates
+    assert sqp._off_bound(run, np.array([-1e-4, 0.5]), d, A, act, np.array([2e-4, -1e-4]))  # both within feas_tol
+    assert not sqp._off_bound(run, c, np.array([1.0, 0.0]), A, act, np.array([1.0 + 1e-4, 0.5]))  # as linearized
+
+
+@pytest.mark.parametrize("case", ["taken", "rejected, rows worse", "rejected, rows no worse", "solver fails", "a tie"])
+def test_correct_repeats_a_correction_only_where_the_merit_rejected_it_and_its_rows_came_out_worse(monkeypatch, case):
+    """``_correct``: the QP with the rows shifted by ``c(x + s) - A s`` of the step ``s`` it corrects, warm-started
+    with the step's working set; once more, from the corrected step, where that was rejected (ratio below 1e-4)
+    with rows worse than linearized; the best-rated correction returned; a QP solver failure ends the corrections
+    (counted), the step's own rating standing (``-inf`` without a correction rated)."""
+    A = np.array([[1.0, 0.0], [0.0, 2.0]])
+    d, act, ct = np.array([0.1, 0.2]), np.array([0, 0, -1, 0], np.int8), np.array([-0.3, 0.1])
+    steps = [np.array([0.05, 0.1]), np.array([0.02, 0.04])]
+    ratios = {"taken": [0.9], "rejected, rows worse": [-1.0, 0.5], "rejected, rows no worse": [-1.0],
+              "solver fails": [-1.0], "a tie": [-1.0, -1.0]}[case]
+    rows = [np.array([-0.2, 0.1]), np.array([0.0, 0.1])]  # the first correction's: worse than lin_viol = 0.1
+    if case == "rejected, rows no worse":
+        rows[0] = np.array([-0.05, 0.1])
+    calls = []
+
+    def qp(x, g, B, c, A_, active, correction=False):
+        calls.append((c.copy(), active, correction))
+        if case == "solver fails" and len(calls) == 2:
+            raise SolverError("QP (DAQP): expected exit flag 1, got -2")
+        return steps[len(calls) - 1], None, None, None
+
+    def trial(run, x, p, J, viol, predicted):
+        k = len(calls) - 1
+        return ratios[k], x + p, 1.0 - k, rows[k]
+
+    if case == "solver fails":
+        ratios.append(0.7)
+    run = SimpleNamespace(soc=0, soc_failed=0, qp=qp)
+    monkeypatch.setattr(sqp, "_trial", trial)
+    x = np.zeros(2)
+    best = sqp._correct(run, x, (None, None, A), 1.0, 0.3, 0.5, 0.1, d, act, ct)
+    np.testing.assert_allclose(calls[0][0], ct - A @ d)
+    assert all(a is act and corr for _, a, corr in calls)
+    if case == "taken" or case == "rejected, rows no worse":
+        assert len(calls) == 1 and run.soc == 1 and best[0] == ratios[0]
+        np.testing.assert_array_equal(best[4], steps[0])
+    elif case == "rejected, rows worse":
+        assert len(calls) == 2 and run.soc == 2
+        np.testing.assert_allclose(calls[1][0], rows[0] - A @ steps[0])  # shifted along the corrected step
+        assert best[0] == 0.5 and best[2] == 0.0
+        np.testing.assert_array_equal(best[4], steps[1])
+    else:  # the solver failed on the second, or the second rated as the first: the first is returned
+        assert len(calls) == 2 and run.soc == 2 and run.soc_failed == (case == "solver fails") and best[0] == -1.0
+        np.testing.assert_array_equal(best[4], steps[0])
 
 
 def test_a_trial_point_whose_cost_is_not_a_number_is_rated_minus_infinity_and_rejected(monkeypatch):
@@ -900,7 +1046,7 @@ def test_a_trial_point_whose_cost_is_not_a_number_is_rated_minus_infinity_and_re
     prob, st = _problem(0), _settings()
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, np.zeros(prob.pred.P))
     first, second = _iterations(rec.events)[:2]
-    assert first["trials"][0]["ratio"] == -np.inf and first["soc_qp"] is None
+    assert first["trials"][0]["ratio"] == -np.inf and not first["soc_qps"]
     np.testing.assert_array_equal(second["qp"]["x"], first["qp"]["x"])
     assert second["qp"]["radius"] == 0.25 * float(np.abs(first["qp"]["d"]).max())
     assert status is None and np.all(np.isfinite(x))
@@ -921,7 +1067,7 @@ def test_a_rejected_step_keeps_the_point_and_its_model_and_shrinks_the_radius(mo
     prob, st = _problem(0), _settings()
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, np.zeros(prob.pred.P))
     first, second = _iterations(rec.events)[:2]
-    assert first["trials"][0]["ratio"] == -1.0 and first["soc_qp"] is None
+    assert first["trials"][0]["ratio"] == -1.0 and not first["soc_qps"]
     np.testing.assert_array_equal(second["qp"]["x"], first["qp"]["x"])
     kinds = [e["kind"] for e in rec.events]
     assert kinds[:4] == ["model", "qp", "trial", "qp"]  # no model between the two QPs
@@ -1072,8 +1218,8 @@ def test_the_selection_is_extended_at_the_first_step_infeasible_beyond_the_selec
     status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, _hold(prob))
     iterations = _iterations(rec.events)
     for k, it in enumerate(iterations[:-1]):
-        ratio, xt, corrected = _ratio_and_point(it)
-        ct = it["trials"][int(corrected)]["ct"]  # the selected rows at the point taken
+        ratio, xt, corrected, taken = _ratio_and_point(it)
+        ct = taken["ct"]  # the selected rows at the point taken
         if ratio >= 1e-4 and prob.violation(xt) > max(st.feas_tol, float((-ct).max(initial=0.0))):
             break
     else:

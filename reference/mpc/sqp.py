@@ -26,8 +26,9 @@ with the working set of the previous QP or, on a tick's first QP, with the rows 
 tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
 replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit
-``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after one second-order
-correction of the rows when they came out worse than linearized); the radius follows the ratio of the two, and
+``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after a second-order
+correction of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
+along it and a row held at its linearized bound ended off it; D12); the radius follows the ratio of the two, and
 ``nu`` is at least twice the multipliers of each consistent QP and at least the slack weight after an elastic one.
 The iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below
 ``sqp_tol``, the rows holding); where the rows hold to ``feas_tol`` but their linearization is inconsistent and the
@@ -98,6 +99,7 @@ class _Run:
         self.evals = self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
         self.sparse_failed = 0  # QPs PIQP's sparse solver failed on, solved again by the tick's solver
         self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
+        self.soc_failed = 0  # corrections the QP solver failed on (the step's own rating stood)
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
@@ -211,12 +213,47 @@ def _done(run, ct, predicted, step, ratio, Jt):
             and abs(1.0 - ratio) * predicted <= run.st.sqp_tol * Jt)
 
 
+def _off_bound(run, c, d, A, act, ct):
+    """From ``x`` holding its rows ``c`` to a trial holding them too (``ct``), a row the QP held at its linearized
+    bound ended off it, ``c(x + d) > c + A d``, by more than ``feas_tol``: the step slid along the tangent of a
+    curved row (a pair's circle, Eq. (24)) into the interior, off the path along the row the model's cost assumed."""
+    on = act[len(act) - len(c):] != 0
+    return (_holds(run, c) and _holds(run, ct) and bool(on.any())
+            and float((ct - c - A @ d)[on].max()) > run.st.feas_tol)
+
+
+def _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
+    """Second-order corrections of the step ``d`` from ``x`` to rows ``ct`` (Nocedal & Wright, Alg. 18.3): the QP
+    again, warm-started with the step's working set, with the rows shifted by their curvature along it,
+    ``c(x + d) - A d``; where the merit rejects the corrected step and its rows came out worse than linearized,
+    once more from it.  Returns the best-rated ``(ratio, point, cost, rows, step)`` of the corrections (``-inf``
+    when the QP solver failed on the first: the step's own rating stands)."""
+    g, B, A = model
+    best = (-np.inf, None, None, None, None)
+    for _ in range(2):
+        run.soc += 1
+        try:
+            p = run.qp(x, g, B, ct - A @ d, A, act, correction=True)[0]
+        except SolverError:  # the step's own rating stands (a correction is not needed for a solve to go on)
+            run.soc_failed += 1
+            break
+        rated = _trial(run, x, p, J, viol, predicted)
+        if rated[0] > best[0]:
+            best = (*rated, p)
+        if rated[0] >= _ACCEPT or _violation1(rated[3]) <= lin_viol:
+            break
+        d, ct = p, rated[3]
+    return best
+
+
 def _solve_selected(run, x, info):
     """Trust-region SQP iterations on the current selection from ``x``; returns ``(x, converged)``.
 
-    A step that the merit rejects while the rows came out worse than linearized gets one second-order
-    correction (the QP again with the rows shifted by their curvature along the step, Nocedal & Wright
-    Alg. 18.3); a rejected step keeps the model of the last iterate and shrinks the radius.  Every accepted
+    A step gets second-order corrections (:func:`_correct`: the QP again with the rows shifted by their curvature
+    along the step, Nocedal & Wright Alg. 18.3) where the merit rejects it while the rows came out worse than
+    linearized (the Maratos effect), or where it rated below ``_GOOD`` and slid off a curved row it was to follow
+    (:func:`_off_bound`); the best-rated of step and corrections goes on.  A rejected step keeps the model of the
+    last iterate and shrinks the radius.  Every accepted
     iterate is re-checked on the full set (Eqs. (23)-(25)); when a left-out row is the most violated one, the
     selection is extended there before the next QP (the selection is valid near the warm start only).  Where the
     step started from an iterate a step taken found inside the full set, it is withdrawn instead (not from the
@@ -254,10 +291,8 @@ def _solve_selected(run, x, info):
         predicted = decrease + run.nu * (viol - lin_viol)  # of the l1 merit J / J_0 + nu ||c^-||_1
         ratio, xt, Jt, ct = _trial(run, x, d, J, viol, predicted)
         done = _done(run, ct, predicted, step, ratio, Jt) or (small and abs(ratio - 1.0) <= 0.5 and _holds(run, ct))
-        if ratio < _ACCEPT and _violation1(ct) > lin_viol:
-            run.soc += 1
-            p, _, _, _ = run.qp(x, g, B, ct - A @ d, A, act, correction=True)
-            ratio_c, xc, Jc, cc = _trial(run, x, p, J, viol, predicted)
+        if (ratio < _ACCEPT and _violation1(ct) > lin_viol) or (ratio < _GOOD and _off_bound(run, c, d, A, act, ct)):
+            ratio_c, xc, Jc, cc, p = _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct)
             if ratio_c > ratio:
                 ratio, xt, Jt, ct = ratio_c, xc, Jc, cc
                 done = _done(run, ct, predicted, float(np.abs(p).max(initial=0.0)), ratio, Jt)
@@ -318,7 +353,8 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (of which ``elastic_known``
         without posing the inconsistent QP again), ``extended`` (of which ``withdrawn`` withdrew the step that
-        found the rows), ``soc``, ``models``, ``radius``, ``sparse_failed`` and any message.
+        found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed on), ``models``,
+        ``radius``, ``sparse_failed`` and any message.
     state : SQPState, optional
         Carried across ticks by the controller (a fresh one when left out).
 
@@ -351,5 +387,5 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info["nit"] = info.get("nit", 0) + run.iters
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
                 extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
-                sparse_failed=run.sparse_failed, withdrawn=run.withdrawn)
+                sparse_failed=run.sparse_failed, withdrawn=run.withdrawn, soc_failed=run.soc_failed)
     return status, run.x

@@ -147,6 +147,12 @@ def cost_hessian(prob, x):
     second_order`, one adjoint solve).  For measurements of the Gauss-Newton model (``benchmarks/sqp_hessian.py``);
     the SQP itself uses :func:`gauss_newton`.
 
+    Parameters
+    ----------
+    prob : reference.mpc.problem.MPCProblem
+    x : ndarray, shape (P,)
+        Scaled gains.
+
     Returns
     -------
     ndarray, shape (P, P)
