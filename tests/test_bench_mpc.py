@@ -92,3 +92,22 @@ def test_bench_machinery_runs_on_a_short_run():
         assert np.isfinite(rec[key]["gap"])
     # the objective of both formulations at IPOPT's answer
     assert rec["ipopt"]["J"] == pytest.approx(rec["ipopt"]["J_casadi"], rel=1e-9)
+
+
+def test_sqp_hessian_quick_keeps_the_slowest_ticks_and_compares_the_models_on_their_null_spaces(capsys):
+    """``benchmarks.sqp_hessian --quick``: the two slowest ticks of a 2-s formation loop, in tick order; on the null
+    space of each working set (of dimension at least the gains less the active rows and bounds) the Gauss-Newton
+    model is positive semidefinite (a Gram matrix); the long budget's cost and IPOPT's are finite."""
+    from benchmarks import sqp_hessian
+
+    rows = sqp_hessian.main(ticks=2, quick=True, use_casadi=True)
+    assert len(rows) == 2 and rows[0]["tick"] < rows[1]["tick"]
+    for r in rows:
+        assert max(0, r["P"] - r["active_rows"] - r["active_bounds"]) <= r["null_space"] <= r["P"]  # rank <= count
+        assert r["gn"]["min"] >= -1e-9 * max(1.0, abs(r["gn"]["max"]))
+        assert r["gn"]["min"] <= r["gn"]["max"] and r["lagrangian"]["min"] <= r["lagrangian"]["max"]
+        assert np.isfinite(r["cost_over_gn_along_d"])
+        for key in ("sqp", "sqp_long", "ipopt"):
+            assert np.isfinite(r[key]["J"]) and r[key]["viol"] >= 0.0
+        assert r["sqp_long"]["nit"] >= r["sqp"]["nit"]
+    assert "the SQP's slowest ticks" in capsys.readouterr().out
