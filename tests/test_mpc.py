@@ -143,6 +143,44 @@ def test_remark1_second_order_is_the_weighted_derivative_of_the_sensitivities(se
     assert np.abs(fd).max() > 1e-3  # the gains' products make E non-affine jointly: the term is there to check
 
 
+@pytest.mark.parametrize("case", ["horizon within the delay", "a robot without gains", "chunked, 8 robots"])
+def test_second_order_at_the_edges_of_its_structure(case):
+    """``second_order`` where no input acts within the horizon (all zero), where a robot's error multiplies no gain
+    (robot 2, with none), and for a chunked predictor of more than :data:`BANDED_MAX_ROBOTS` robots (its banded twin
+    repeats the prediction): central differences of the sensitivities, as above."""
+    rng = np.random.default_rng(7)
+    if case == "horizon within the delay":
+        model, mm, H = zoh_discretize(-10.0, 0.01, 0.025, 2), 3, 2  # m = 2: the first input acts at tick 3
+        params = [(0, 0, 0), (0, 1, 1), (0, 0, 1)]
+        pr = Predictor(model, mm, H, np.zeros(H, int), params)
+    elif case == "a robot without gains":
+        model, mm, H = zoh_discretize(-10.0, 0.01, 0.025, 3), 2, 16
+        params = [(b, i, j) for b in range(2) for i, j in ((0, 0), (1, 1), (0, 1), (1, 0), (2, 0))]
+        pr = Predictor(model, mm, H, np.arange(H) // 8, params)
+    else:
+        model, mm, H = zoh_discretize(-10.0, 0.01, 0.025, BANDED_MAX_ROBOTS + 1), 1, 10
+        params = [(0, i, i) for i in range(BANDED_MAX_ROBOTS + 1)] + [(0, 0, 1), (0, 1, 0), (0, 5, 6)]
+        pr = Predictor(model, mm, H, np.zeros(H, int), params, method="chunked")
+    n = model.n_robots
+    theta = rng.normal(scale=3.0, size=pr.P)
+    E_hist, u_hist = rng.normal(size=(mm + 1, n, 2)), rng.normal(size=(model.m + 1, n, 2))
+    lam = rng.normal(size=(H + 1, n, 2))
+    M = pr.run(theta, E_hist, u_hist).second_order(lam)
+    h = 1e-5
+    fd = np.empty((pr.P, pr.P))
+    for p in range(pr.P):
+        tp, tm = theta.copy(), theta.copy()
+        tp[p] += h
+        tm[p] -= h
+        dS = (pr.run(tp, E_hist, u_hist).S - pr.run(tm, E_hist, u_hist).S) / (2 * h)
+        fd[p] = np.einsum("tnk,tnkq->q", lam[1:], dS[1:])
+    np.testing.assert_allclose(M, fd, atol=1e-6 * (1 + np.abs(fd).max()))
+    if case == "horizon within the delay":
+        assert not M.any()
+    else:
+        assert np.abs(fd).max() > 1e-3
+
+
 def test_second_order_refuses_weights_of_the_wrong_shape():
     pr, model, _ = _predictor(2, 6, 3, 0.025, 1)
     out = pr.run(np.zeros(pr.P), np.zeros((2, 2, 2)), np.zeros((model.m + 1, 2, 2)))

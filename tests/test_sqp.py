@@ -118,6 +118,11 @@ def test_coupling_blocks_are_the_groups_the_gains_connect_and_the_hessian_is_blo
         np.testing.assert_allclose(g0, g, rtol=1e-12, atol=1e-15 * np.abs(g).max())
     i, j = np.ix_(prob.pred.groups[0][1], prob.pred.groups[1][1])
     assert np.all(B1[i, j] == 0.0) and np.abs(B0[i, j]).max() <= 1e-15 * np.abs(B0).max()
+    # the blocks given are the blocks computed: one group alone leaves the other's gains to the gain penalty
+    g3, B3 = sqp.gauss_newton(prob, x, prob.pred.groups[:1])
+    other = prob.pred.groups[1][1]
+    np.testing.assert_array_equal(B3[np.ix_(other, other)], np.diag(2 * prob.scale**2 * prob.w_gain[other]))
+    np.testing.assert_array_equal(g3[other], 2 * prob.scale**2 * prob.w_gain[other] * x[other])
 
 
 def test_gauss_newton_takes_the_groups_above_gn_dense_max_and_all_of_s_at_or_below_it(monkeypatch):

@@ -985,7 +985,8 @@ def test_off_bound_is_a_row_held_at_its_linearized_bound_ending_off_it_between_p
     assert not sqp._off_bound(run, c, np.array([1.0, 0.0]), A, act, np.array([1.0 + 1e-4, 0.5]))  # as linearized
 
 
-@pytest.mark.parametrize("case", ["taken", "rejected, rows worse", "rejected, rows no worse", "solver fails", "a tie"])
+@pytest.mark.parametrize("case", ["taken", "rejected, rows worse", "rejected, rows no worse", "rejected, rows as linearized",
+                                  "solver fails", "a tie"])
 def test_correct_repeats_a_correction_only_where_the_merit_rejected_it_and_its_rows_came_out_worse(monkeypatch, case):
     """``_correct``: the QP with the rows shifted by ``c(x + s) - A s`` of the step ``s`` it corrects, warm-started
     with the step's working set; once more, from the corrected step, where that was rejected (ratio below 1e-4)
@@ -995,10 +996,12 @@ def test_correct_repeats_a_correction_only_where_the_merit_rejected_it_and_its_r
     d, act, ct = np.array([0.1, 0.2]), np.array([0, 0, -1, 0], np.int8), np.array([-0.3, 0.1])
     steps = [np.array([0.05, 0.1]), np.array([0.02, 0.04])]
     ratios = {"taken": [0.9], "rejected, rows worse": [-1.0, 0.5], "rejected, rows no worse": [-1.0],
-              "solver fails": [-1.0], "a tie": [-1.0, -1.0]}[case]
+              "rejected, rows as linearized": [-1.0], "solver fails": [-1.0], "a tie": [-1.0, -1.0]}[case]
     rows = [np.array([-0.2, 0.1]), np.array([0.0, 0.1])]  # the first correction's: worse than lin_viol = 0.1
     if case == "rejected, rows no worse":
         rows[0] = np.array([-0.05, 0.1])
+    elif case == "rejected, rows as linearized":  # no worse: as violated as c + A p predicted, 0.1
+        rows[0] = np.array([-0.1, 0.1])
     calls = []
 
     def qp(x, g, B, c, A_, active, correction=False):
@@ -1019,7 +1022,7 @@ def test_correct_repeats_a_correction_only_where_the_merit_rejected_it_and_its_r
     best = sqp._correct(run, x, (None, None, A), 1.0, 0.3, 0.5, 0.1, d, act, ct)
     np.testing.assert_allclose(calls[0][0], ct - A @ d)
     assert all(a is act and corr for _, a, corr in calls)
-    if case == "taken" or case == "rejected, rows no worse":
+    if case in ("taken", "rejected, rows no worse", "rejected, rows as linearized"):
         assert len(calls) == 1 and run.soc == 1 and best[0] == ratios[0]
         np.testing.assert_array_equal(best[4], steps[0])
     elif case == "rejected, rows worse":
