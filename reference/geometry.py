@@ -258,8 +258,10 @@ def signed_rect_distance_rows(p, rects, want_grad=False):
     dx = x - np.clip(x, x0, x1)
     dy = y - np.clip(y, y0, y1)
     outside = np.sqrt(dx * dx + dy * dy)
-    depths = np.stack(np.broadcast_arrays(x - x0, x1 - x, y - y0, y1 - y), axis=-1)
     is_out = outside > 0
+    if is_out.all():  # every point outside (the MPC's rows, nearly always): the edges' depths are not needed
+        return (outside, np.stack([dx / outside, dy / outside], axis=-1)) if want_grad else outside
+    depths = np.stack(np.broadcast_arrays(x - x0, x1 - x, y - y0, y1 - y), axis=-1)
     dist = np.where(is_out, outside, -depths.min(axis=-1))
     if not want_grad:
         return dist

@@ -101,3 +101,28 @@ def test_bad_rectangles_raise_naming_the_argument():
         rect_distance([0, 0, 0], [0, 0, 1, 1])
     with pytest.raises(ShapeError, match="points"):
         nearest_point([0, 0, 0], [0, 0, 1, 1])
+
+
+@given(st.lists(st.tuples(st.floats(-3, 5), st.floats(-3, 4)), min_size=2, max_size=12))
+def test_signed_rect_distance_rows_is_the_same_point_by_point_with_or_without_a_point_inside(pts):
+    """``signed_rect_distance_rows`` on a batch equals its value on each point alone, bit for bit: a batch with a
+    point inside takes the general path, a single point outside the all-outside one; the gradient is the unit
+    vector from the nearest point outside, the nearest edge's outward normal inside (tested against the written-out
+    rows of :func:`reference.constraints.obstacle_rows` elsewhere) and the vector from :func:`nearest_point`."""
+    from reference.geometry import signed_rect_distance_rows
+
+    rect = np.array([0.0, 0.0, 2.0, 1.0])
+    p = np.asarray(pts, float)
+    d, g = signed_rect_distance_rows(p, rect, want_grad=True)
+    for k in range(len(p)):
+        dk, gk = signed_rect_distance_rows(p[k:k + 1], rect, want_grad=True)
+        assert dk[0] == d[k] and np.array_equal(gk[0], g[k])
+        assert signed_rect_distance_rows(p[k:k + 1], rect)[0] == d[k]
+    out = d > 0
+    np.testing.assert_allclose(np.linalg.norm(g, axis=-1), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(d[out], rect_distance(p[out], rect), rtol=1e-12, atol=0.0)
+    away = (p[out] - nearest_point(p[out], rect)) / d[out][:, None]  # outside: from the nearest point
+    np.testing.assert_allclose(g[out], away, rtol=1e-12, atol=1e-15)
+    if (~out).any():  # inside: minus the distance to the nearest edge
+        x, y = p[~out, 0], p[~out, 1]
+        np.testing.assert_allclose(d[~out], -np.minimum.reduce([x, 2.0 - x, y, 1.0 - y]), rtol=1e-12, atol=1e-15)
