@@ -5,7 +5,8 @@
 Runs the paper scenario's closed loop with ``[mpc] solver = "sqp"`` and keeps the problems of its ``K`` slowest
 ticks (the whole controller step).  For each, at its warm start, one QP in a trust region of :data:`RADIUS` gives a
 step ``d``, the working set and the row multipliers ``y``; three models of the problem's curvature are then compared
-on the null space ``Z`` of the active rows and bounds (where the next steps move):
+on the null space ``Z`` of the rows and gain bounds it held (where the next steps move; the box of the trust region
+is not counted):
 
 * ``GN``: :func:`reference.mpc.subproblem.gauss_newton`'s ``B``, the model the SQP uses;
 * ``cost``: the cost's exact Hessian, :func:`reference.mpc.subproblem.cost_hessian` (``B`` plus the second
@@ -98,7 +99,9 @@ def curvature(ctrl, item):
     B = sqp.gauss_newton(prob, x)[1] * run.jscale
     H = cost_hessian(prob, x) * run.jscale
     L = H - _lagrangian_rows(prob, x, y)
-    rows, bounds = np.flatnonzero(act[P:] != 0), np.flatnonzero(act[:P] != 0)
+    # the rows and gain bounds the QP held (a bound of the trust-region box is no constraint of the problem)
+    rows = np.flatnonzero(act[P:] != 0)
+    bounds = np.flatnonzero((act[:P] != 0) & (np.abs(x + d) >= run.ub * (1.0 - 1e-9)))
     active = np.vstack([A[rows], np.eye(P)[bounds]])
     Z = null_space(active) if len(active) else np.eye(P)
     out = {"tick": item["tick"], "P": P, "rows": len(c), "active_rows": len(rows), "active_bounds": len(bounds),

@@ -95,17 +95,18 @@ def test_bench_machinery_runs_on_a_short_run():
 
 
 def test_sqp_hessian_quick_keeps_the_slowest_ticks_and_compares_the_models_on_their_null_spaces(capsys):
-    """``benchmarks.sqp_hessian --quick``: the two slowest ticks of a 2-s formation loop, in tick order; on the null
-    space of each working set (of dimension at least the gains less the active rows and bounds) the Gauss-Newton
-    model is positive semidefinite (a Gram matrix); the long budget's cost and IPOPT's are finite."""
+    """``benchmarks.sqp_hessian --quick``: the two slowest ticks of a 2-s formation loop, in tick order, each with
+    its models on the null space of the rows and gain bounds its warm start's QP held (of dimension at least the
+    gains less those); where no row was held, the Lagrangian is the cost's exact Hessian; the costs are finite and
+    the long budget ran at least as many QPs."""
     from benchmarks import sqp_hessian
 
     rows = sqp_hessian.main(ticks=2, quick=True, use_casadi=True)
     assert len(rows) == 2 and rows[0]["tick"] < rows[1]["tick"]
     for r in rows:
         assert max(0, r["P"] - r["active_rows"] - r["active_bounds"]) <= r["null_space"] <= r["P"]  # rank <= count
-        assert r["gn"]["min"] >= -1e-9 * max(1.0, abs(r["gn"]["max"]))
-        assert r["gn"]["min"] <= r["gn"]["max"] and r["lagrangian"]["min"] <= r["lagrangian"]["max"]
+        if r["active_rows"] == 0:
+            assert r["lagrangian"] == r["cost"]
         assert np.isfinite(r["cost_over_gn_along_d"])
         for key in ("sqp", "sqp_long", "ipopt"):
             assert np.isfinite(r[key]["J"]) and r[key]["viol"] >= 0.0

@@ -120,7 +120,7 @@ def test_remark1_sensitivities_match_finite_differences(seed, method):
 @settings(max_examples=10)
 def test_remark1_second_order_is_the_weighted_derivative_of_the_sensitivities(seed, mm, tau, method):
     """``Prediction.second_order(lam)[p, q] = sum_t lam[t] . dS_q[t] / dtheta_p`` (central differences of the
-    sensitivities, which are exact to rounding here: E is affine in each single theta_p, so S_q is too), for both
+    sensitivities with h = 1e-5: their error, h^2 times the third derivatives, is far below the tolerance), for both
     methods, with diagonal and coupling gains over several blocks."""
     rng = np.random.default_rng(seed)
     n, H = 3, 24

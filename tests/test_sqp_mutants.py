@@ -363,7 +363,6 @@ def test_a_predictor_keeps_the_coupling_blocks_of_its_structure_and_gauss_newton
     def no_groups(pred):
         raise AssertionError("coupling_blocks called again")
 
-    monkeypatch.setattr(sqp, "coupling_blocks", no_groups)
     monkeypatch.setattr(predictor_module, "coupling_blocks", no_groups)
     monkeypatch.setattr(subproblem, "GN_DENSE_MAX", 0)  # the path of the groups, as for a large formation
     g, B = sqp.gauss_newton(coupled, x)
@@ -698,7 +697,7 @@ _TICKS = {  # (seed, settings, warm start): the iterations these exercise
     "small radius": (0, dict(sqp_radius=0.05, sqp_maxiter=3), "zero"),  # elastic QPs, the radius doubling
     "small gain bound": (0, dict(gain_bound=2.0), "zero"),  # corrections, rejected steps, the radius shrinking
     "radius above the bound": (0, dict(gain_bound=2.0, sqp_radius=0.201), "zero"),  # the doubling capped at 2 ub
-    "corrections that help": (1, dict(gain_bound=4.0, sqp_tol=1e-6), "zero"),  # three steps saved by a correction
+    "corrected steps": (1, dict(gain_bound=3.0, sqp_tol=1e-6), "zero"),  # four steps corrected, then the radius collapses
 }
 
 
@@ -733,8 +732,8 @@ def _ratio_and_point(it):
 
 
 def _corrections_expected(it, st):
-    """The corrections an iteration gets, checked against the recorded ones, and their kind (None without): a first where the merit rejected the
-    step and its rows came out worse than linearized (the Maratos effect), or where the step rated below 0.75 from a
+    """The corrections an iteration gets, checked against the recorded ones, and their kind (None without): a first
+    where the merit rejected the step and its rows came out worse than linearized (the Maratos effect), or where the step rated below 0.75 from a
     point holding its rows to one holding them, and a row the QP held at its linearized bound ended off it by more
     than ``feas_tol``; a second where the first was rejected and its rows came out worse than linearized.  Each is
     the QP with the step's working set and the rows shifted by ``c(x + s) - A s`` of the step ``s`` it corrects."""
@@ -825,10 +824,11 @@ _STOPS = {**_TICKS, "extension inside a solve": (0, dict(prune=0.0, sqp_tol=1e-6
           "most violated row selected, thinned": (0, dict(prune=0.0, sqp_tol=1e-6, thin=2), "zero")}
 # how each case's solves end (and whether the selection is extended on the way)
 _STOP_KINDS = {"infeasible start": {"kkt"}, "feasible start": {"done"}, "small radius": {"maxiter"},
-               "small gain bound": {"radius"}, "radius above the bound": {"radius"}, "corrections that help": {"kkt"},
+               "small gain bound": {"radius"}, "radius above the bound": {"radius"}, "corrected steps": {"radius"},
                "extension inside a solve": {"extended", "done"}, "maxiter": {"maxiter"},
                "correction inside the full set": {"kkt"},
-               "small step as predicted": {"done"}, "done after a correction": {"done", "done after a correction"}, "small step as predicted, feasible start": {"done"},
+               "small step as predicted": {"done"}, "done after a correction": {"done after a correction"},
+               "small step as predicted, feasible start": {"done"},
                "small step at the trust region": {"done"},  # a step that reached the radius is no KKT point
                "extension of a selection": {"extended", "withdrawn", "done"}, "most violated row selected": {"kkt"},
                "most violated row selected, thinned": {"kkt"}}
@@ -894,8 +894,6 @@ def _stops_of(monkeypatch, prob, st, x0):
             # a corrected step is judged by its own length and ratio (the "small" rule is the QP step's)
             done = float((-taken["ct"]).max(initial=0.0)) <= st.feas_tol and (
                 interior(taken) or (not corrected and small and abs(main["ratio"] - 1.0) <= 0.5))
-            if done and corrected:
-                stops.add("done after a correction")
             r_next = iterations[k + 1]["qp"]["radius"] if not last else run.radius
             if ratio < 1e-4:
                 x_next = x_k
@@ -919,8 +917,8 @@ def _stops_of(monkeypatch, prob, st, x0):
                     x_next, x_feasible = xt, v <= st.feas_tol
                     if done and v <= st.feas_tol:
                         assert last and converged
-                        stops.add("done")
-            if last and not ({"kkt", "inconsistent", "radius", "done"} & stops):
+                        stops.add("done after a correction" if corrected else "done")
+            if last and not ({"kkt", "inconsistent", "radius", "done", "done after a correction"} & stops):
                 assert len(iterations) == st.sqp_maxiter and not converged
                 stops.add("maxiter")
             if last:
@@ -964,7 +962,7 @@ def test_a_step_that_slid_off_a_curved_row_is_corrected_as_its_rating_says(monke
     kinds = _check_ratings_and_radii(monkeypatch, prob, st, x0)
     assert "slid off a row" in kinds
     monkeypatch.undo()
-    assert _stops_of(monkeypatch, prob, st, x0) == {"done", "done after a correction"}
+    assert _stops_of(monkeypatch, prob, st, x0) == {"done after a correction"}
 
 
 def test_off_bound_is_a_row_held_at_its_linearized_bound_ending_off_it_between_points_that_hold_the_rows():
@@ -982,31 +980,38 @@ def test_off_bound_is_a_row_held_at_its_linearized_bound_ending_off_it_between_p
     assert not sqp._off_bound(run, np.array([-2e-4, 0.5]), d, A, act, np.array([2e-4, 0.5]))  # x violates
     assert not sqp._off_bound(run, c, d, A, act, np.array([2e-4, -2e-4]))  # the trial violates
     assert sqp._off_bound(run, np.array([-1e-4, 0.5]), d, A, act, np.array([2e-4, -1e-4]))  # both within feas_tol
-    assert not sqp._off_bound(run, c, np.array([1.0, 0.0]), A, act, np.array([1.0 + 1e-4, 0.5]))  # as linearized
+    assert not sqp._off_bound(run, c, np.array([1.0, 0.0]), A, act, np.array([1.0, 0.5]))  # as linearized
+    assert sqp._off_bound(run, c, np.array([1.0, 0.0]), A, act, np.array([1.0 + 2e-4, 0.5]))  # above it
 
 
-@pytest.mark.parametrize("case", ["taken", "rejected, rows worse", "rejected, rows no worse", "rejected, rows as linearized",
-                                  "solver fails", "a tie"])
+@pytest.mark.parametrize("case", ["taken", "rejected, rows worse", "rejected, rows no worse",
+                                  "rejected, rows as linearized", "solver fails", "solver fails first", "a tie",
+                                  "rated not a number"])
 def test_correct_repeats_a_correction_only_where_the_merit_rejected_it_and_its_rows_came_out_worse(monkeypatch, case):
     """``_correct``: the QP with the rows shifted by ``c(x + s) - A s`` of the step ``s`` it corrects, warm-started
     with the step's working set; once more, from the corrected step, where that was rejected (ratio below 1e-4)
-    with rows worse than linearized; the best-rated correction returned; a QP solver failure ends the corrections
-    (counted), the step's own rating standing (``-inf`` without a correction rated)."""
+    with rows worse than the plain step's linearization (``lin_viol``) and rated at all (a NaN merit rates
+    ``-inf``: no correction from its rows); the best-rated correction returned (the first of equals); a QP solver
+    failure ends the corrections (counted), the step's own rating standing (``-inf`` without a correction rated)."""
     A = np.array([[1.0, 0.0], [0.0, 2.0]])
     d, act, ct = np.array([0.1, 0.2]), np.array([0, 0, -1, 0], np.int8), np.array([-0.3, 0.1])
     steps = [np.array([0.05, 0.1]), np.array([0.02, 0.04])]
     ratios = {"taken": [0.9], "rejected, rows worse": [-1.0, 0.5], "rejected, rows no worse": [-1.0],
-              "rejected, rows as linearized": [-1.0], "solver fails": [-1.0], "a tie": [-1.0, -1.0]}[case]
+              "rejected, rows as linearized": [-1.0], "solver fails": [-1.0], "solver fails first": [],
+              "a tie": [-1.0, -1.0], "rated not a number": [-np.inf]}[case]
     rows = [np.array([-0.2, 0.1]), np.array([0.0, 0.1])]  # the first correction's: worse than lin_viol = 0.1
     if case == "rejected, rows no worse":
         rows[0] = np.array([-0.05, 0.1])
-    elif case == "rejected, rows as linearized":  # no worse: as violated as c + A p predicted, 0.1
+    elif case == "rejected, rows as linearized":  # as violated as the plain step's linearization, lin_viol = 0.1
         rows[0] = np.array([-0.1, 0.1])
+    elif case == "rated not a number":
+        rows[0] = np.array([np.nan, 0.1])
+    fails = {"solver fails": 2, "solver fails first": 1}.get(case)
     calls = []
 
     def qp(x, g, B, c, A_, active, correction=False):
         calls.append((c.copy(), active, correction))
-        if case == "solver fails" and len(calls) == 2:
+        if len(calls) == fails:
             raise SolverError("QP (DAQP): expected exit flag 1, got -2")
         return steps[len(calls) - 1], None, None, None
 
@@ -1014,24 +1019,25 @@ def test_correct_repeats_a_correction_only_where_the_merit_rejected_it_and_its_r
         k = len(calls) - 1
         return ratios[k], x + p, 1.0 - k, rows[k]
 
-    if case == "solver fails":
-        ratios.append(0.7)
     run = SimpleNamespace(soc=0, soc_failed=0, qp=qp)
     monkeypatch.setattr(sqp, "_trial", trial)
     x = np.zeros(2)
     best = sqp._correct(run, x, (None, None, A), 1.0, 0.3, 0.5, 0.1, d, act, ct)
     np.testing.assert_allclose(calls[0][0], ct - A @ d)
     assert all(a is act and corr for _, a, corr in calls)
-    if case in ("taken", "rejected, rows no worse", "rejected, rows as linearized"):
-        assert len(calls) == 1 and run.soc == 1 and best[0] == ratios[0]
+    assert run.soc == len(calls) and run.soc_failed == (fails is not None)
+    if case in ("solver fails first", "rated not a number"):  # nothing rated above -inf: the step's own rating stands
+        assert len(calls) == 1 and best[0] == -np.inf and best[1] is None
+    elif case in ("taken", "rejected, rows no worse", "rejected, rows as linearized"):
+        assert len(calls) == 1 and best[0] == ratios[0]
         np.testing.assert_array_equal(best[4], steps[0])
     elif case == "rejected, rows worse":
-        assert len(calls) == 2 and run.soc == 2
+        assert len(calls) == 2
         np.testing.assert_allclose(calls[1][0], rows[0] - A @ steps[0])  # shifted along the corrected step
         assert best[0] == 0.5 and best[2] == 0.0
         np.testing.assert_array_equal(best[4], steps[1])
     else:  # the solver failed on the second, or the second rated as the first: the first is returned
-        assert len(calls) == 2 and run.soc == 2 and run.soc_failed == (case == "solver fails") and best[0] == -1.0
+        assert len(calls) == 2 and best[0] == -1.0
         np.testing.assert_array_equal(best[4], steps[0])
 
 
@@ -1076,6 +1082,42 @@ def test_a_rejected_step_keeps_the_point_and_its_model_and_shrinks_the_radius(mo
     assert kinds[:4] == ["model", "qp", "trial", "qp"]  # no model between the two QPs
     assert second["qp"]["radius"] == 0.25 * float(np.abs(first["qp"]["d"]).max())
     assert status is None and rec.solves[0]["out"][1] and prob.violation(x) <= st.feas_tol
+
+
+@pytest.mark.parametrize("case", ["shrinks by the step", "done inside the radius"])
+def test_a_corrected_step_is_judged_by_its_own_length_and_the_radius_by_the_plain_steps(monkeypatch, case):
+    """The first step rejected with its rows worse than linearized (injected), its correction (injected) taken:
+    rated 0.1, the radius becomes ``0.25 min(|d|, radius)`` of the plain step ``d``, not of the correction; rated
+    1 with a correction of length 0 (the start, inside the full set) where ``d`` reached the radius, the solve ends
+    there, converged: the stopping rule reads the corrected step's length."""
+    real_trial, first = sqp._trial, []
+
+    def trial(run, x, d, J, viol, predicted):
+        out = real_trial(run, x, d, J, viol, predicted)
+        if not first:
+            first.append(d.copy())
+            return (-1.0, out[1], out[2], out[3] - 1.0)  # rejected, its rows worse than linearized
+        return out
+
+    def correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
+        p = 0.5 * d if case == "shrinks by the step" else np.zeros_like(d)
+        ratio, xc, Jc, cc = real_trial(run, x, p, J, viol, predicted)
+        return (0.1 if case == "shrinks by the step" else 1.0), xc, Jc, cc, p
+
+    monkeypatch.setattr(sqp, "_trial", trial)
+    monkeypatch.setattr(sqp, "_correct", correct)
+    prob = _problem(0)
+    st = _settings(sqp_radius=0.02, sqp_tol=1e-3)
+    x0 = _hold(prob)
+    status, x, info, rec, _ = _recorded_tick(monkeypatch, prob, st, x0)
+    qps = rec.of("qp")
+    step = float(np.abs(first[0]).max())
+    assert step >= 0.99 * 0.02  # the plain step reached the radius
+    if case == "shrinks by the step":
+        assert qps[1]["radius"] == 0.25 * min(step, 0.02)
+    else:
+        assert prob.violation(x0) <= st.feas_tol and len(qps) == 1 and rec.solves[0]["out"][1]
+        np.testing.assert_array_equal(x, x0)
 
 
 # ----------------------------------------------------------------------------- the solves of a tick

@@ -10,8 +10,10 @@ so the forward sensitivities ``S_n = dE[n] / d theta`` of the predictor (Eq. (22
 
 .. math::  B = 2 s^2 \\Big(\\sum_n w_n S_n^T S_n + \\operatorname{diag}(w_K)\\Big),
 
-the exact Hessian less ``sum_n 2 w_n E[n]^T d^2 E[n]`` (small where the errors are), block diagonal in the
-groups of robots the gains couple (Eq. (14), :func:`coupling_blocks`). Each iteration solves, with ``B`` (of the
+the exact Hessian less ``sum_n 2 w_n E[n]^T d^2 E[n]`` (small where the errors are small against their
+sensitivities; at the slow ticks of ``paper_notes.md`` D12 it is not, and the rows' curvature cancels it), block
+diagonal in the groups of robots the gains couple (Eq. (14), :func:`coupling_blocks`). Each iteration solves, with
+``B`` (of the
 cost scaled to one at the warm start) damped by ``sqp_reg`` times its largest diagonal entry, or times 1 where
 that entry is smaller (Levenberg-Marquardt), the QP
 
@@ -26,8 +28,8 @@ with the working set of the previous QP or, on a tick's first QP, with the rows 
 tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
 replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit
-``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after a second-order
-correction of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
+``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after at most two second-order
+corrections of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
 along it and a row held at its linearized bound ended off it; D12); the radius follows the ratio of the two, and
 ``nu`` is at least twice the multipliers of each consistent QP and at least the slack weight after an elastic one.
 The iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below
@@ -240,8 +242,8 @@ def _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
         rated = _trial(run, x, p, J, viol, predicted)
         if rated[0] > best[0]:
             best = (*rated, p)
-        if rated[0] >= _ACCEPT or _violation1(rated[3]) <= lin_viol:
-            break
+        if not np.isfinite(rated[0]) or rated[0] >= _ACCEPT or _violation1(rated[3]) <= lin_viol:
+            break  # taken; or its rows no worse than linearized; or not a number there: no correction from it
         d, ct = p, rated[3]
     return best
 

@@ -29,7 +29,8 @@ _SLACK_REG = 1e-4
 
 
 def _row_keys(prob):
-    """Identity of each selected row (``kind, tick, ...``) in the order of :meth:`~reference.mpc.problem.MPCProblem.constraints`."""
+    """Identity of each selected row (``kind, tick, ...``), in the order of
+    :meth:`~reference.mpc.problem.MPCProblem.constraints`."""
     keys = [("p", t, p) for t, p in prob.sel_pair.tolist()]
     keys += [("o", t, i, k) for t, i, k in prob.sel_obs.tolist()]
     if prob.gamma is not None:
@@ -50,7 +51,8 @@ class SQPState:
     """What the SQP carries from tick to tick: the QP solver and the rows active at the last answer (Remark 1).
 
     Consecutive ticks solve nearly the same problem one tick apart; the rows active in the last QP of a tick,
-    re-labelled one tick later, are the first QP's warm start on the next tick (:func:`~reference.mpc.sqp.minimize_sqp`).
+    re-labelled one tick later, are the first QP's warm start on the next tick
+    (:func:`~reference.mpc.sqp.minimize_sqp`).
 
     Parameters
     ----------
@@ -62,8 +64,9 @@ class SQPState:
     Attributes
     ----------
     solve_sparse : callable or None
-        PIQP's sparse solver, for the QPs of at least :data:`~reference.mpc.sqp.SPARSE_QP_MIN` gains and the elastic QPs of at least
-        :data:`~reference.mpc.sqp.ELASTIC_SPARSE_MIN` (None without PIQP: they stay with ``qp``).
+        PIQP's sparse solver, for the QPs of at least :data:`~reference.mpc.sqp.SPARSE_QP_MIN` gains and the
+        elastic QPs of at least :data:`~reference.mpc.sqp.ELASTIC_SPARSE_MIN` (None without PIQP: they stay with
+        ``qp``).
     """
 
     def __init__(self, qp="daqp", warm=True):
