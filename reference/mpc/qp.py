@@ -67,7 +67,7 @@ def _daqp_adapter(daqp):
         if active is not None:
             sense[active > 0] = 1  # DAQP: active (1), at the lower bound (2)
             sense[active < 0] = 3
-        d, _, flag, inf = daqp.solve(B, g, A, np.r_[hi, np.full(m, _INF)], np.r_[lo, lo_A], sense)
+        d, _, flag, inf = daqp.solve(B, g, A, np.concatenate([hi, np.full(m, _INF)]), np.concatenate([lo, lo_A]), sense)
         if flag == -1:  # infeasible
             return None
         if flag < 0:
@@ -94,7 +94,7 @@ def _piqp_adapter(piqp, sparse=False):
             raise SolverError(f"QP (PIQP): expected status solved, got {st}")
         r = s.result
         y = np.maximum(np.asarray(r.z_u), 0.0)
-        act = np.r_[_working_set(r.z_bl, r.z_bu, 1e-9), -(y > 1e-9).astype(np.int8)]
+        act = np.concatenate([_working_set(r.z_bl, r.z_bu, 1e-9), -(y > 1e-9).astype(np.int8)])
         return np.asarray(r.x), y, act, int(r.info.iter)
 
     return solve

@@ -146,7 +146,7 @@ class _Run:
         d, y, act, it = res
         self.qp_iter += it
         d = d[:P]
-        return d, y[:m], np.r_[act[:P], act[len(act) - m:]].astype(np.int8), _violation1(c + A @ d)
+        return d, y[:m], np.concatenate([act[:P], act[len(act) - m:]]).astype(np.int8), _violation1(c + A @ d)
 
     def _solve(self, B, g, A, lo_A, lo, hi, active):
         """The tick's QP solver, or PIQP's sparse one for a QP of at least :data:`SPARSE_QP_MIN` gains."""

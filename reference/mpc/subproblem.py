@@ -44,7 +44,7 @@ def _remap(keys, old_keys, old_active):
         return None
     P = len(old_active) - len(old_keys)
     prev = {k for k, a in zip(old_keys, old_active[P:]) if a}
-    return np.r_[old_active[:P], -np.fromiter((k in prev for k in keys), np.int8, len(keys))].astype(np.int8)
+    return np.concatenate([old_active[:P], -np.fromiter((k in prev for k in keys), np.int8, len(keys))]).astype(np.int8)
 
 
 class SQPState:
@@ -81,7 +81,7 @@ class SQPState:
         if not self.warm:
             return None
         rows = np.fromiter((k in self.next_active for k in keys), np.int8, len(keys))
-        return np.r_[np.zeros(n_vars, np.int8), -rows].astype(np.int8)
+        return np.concatenate([np.zeros(n_vars, np.int8), -rows]).astype(np.int8)
 
     def remember(self, keys, active):
         """Keep the rows active at this tick's last QP, labelled as the next tick will see them (Remark 1).
@@ -184,8 +184,8 @@ def elastic_form(g, B, c, A, lo, hi, nu, sparse_form=False):
         ``(B_e, g_e, A_e, lo_A, lo_e, hi_e)`` over ``(d, s)``, in the contract of :mod:`reference.mpc.qp`.
     """
     m = len(c)
-    ge = np.r_[g, np.full(m, nu)]
-    bounds = (np.r_[lo, np.zeros(m)], np.r_[hi, np.full(m, _INF)])
+    ge = np.concatenate([g, np.full(m, nu)])
+    bounds = (np.concatenate([lo, np.zeros(m)]), np.concatenate([hi, np.full(m, _INF)]))
     if sparse_form:
         Be = sparse.block_diag([sparse.csc_matrix(B), sparse.identity(m, format="csc") * _SLACK_REG], "csc")
         Ae = sparse.hstack([sparse.csc_matrix(A), sparse.identity(m, format="csc")], "csc")
