@@ -316,7 +316,8 @@ class Predictor:
             tp = np.arange(1, H - m - mm - lag + 1)
             k = np.broadcast_to((lag + m + mm) * n + I - J, (len(tp), n, n))
             c = ((tp - 1) * n)[:, None, None] + J[None]
-            self._band.append((k, c, tp + mm, -G[None, :, None]))
+            # the entries' positions in the band's column-major memory: one flat assignment per lag per prediction
+            self._band.append(((k + c * (self.kd + 1)).ravel(), tp + mm, -G[None, :, None]))
         self._g0p = model.G0[self.p_row][None, :, None]
         self._g1p = model.G1[self.p_row][None, :, None]
         # (columns, first unknown row) per block whose inputs act within the horizon (a slice when the
@@ -335,8 +336,9 @@ class Predictor:
         model = self.model
         Kt = self._gains_per_tick(theta)
         ab = self._ab.copy(order="F")
-        for k, c, tick, G in self._band:
-            ab[k, c] = G * Kt[tick]
+        flat = ab.reshape(-1, order="F")  # a view: the copy is column-major
+        for at, tick, G in self._band:
+            flat[at] = (G * Kt[tick]).ravel()
         ab[n, : len(self._ad)] += self._ad
         # history terms: inputs already sent (ticks < 0) and inputs of ticks 0..mm, which use E[<= 0] only
         Uk = np.zeros((m + 1 + H, n, 2))
