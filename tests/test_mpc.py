@@ -115,6 +115,19 @@ def test_remark1_sensitivities_match_finite_differences(seed, method):
     np.testing.assert_allclose(S[..., p], fd, atol=1e-7 * (1 + np.abs(fd).max()))
 
 
+def _second_order_by_differences(pr, theta, E_hist, u_hist, lam, h=1e-5):
+    """``sum_t lam[t] . dS_q[t] / dtheta_p`` by central differences of the sensitivities (tick 0 is the history's:
+    no gain moves it)."""
+    fd = np.empty((pr.P, pr.P))
+    for p in range(pr.P):
+        tp, tm = theta.copy(), theta.copy()
+        tp[p] += h
+        tm[p] -= h
+        dS = (pr.run(tp, E_hist, u_hist).S - pr.run(tm, E_hist, u_hist).S) / (2 * h)
+        fd[p] = np.einsum("tnk,tnkq->q", lam[1:], dS[1:])
+    return fd
+
+
 @pytest.mark.parametrize("method", METHODS)
 @given(seed=st.integers(0, 10_000), mm=st.integers(0, 4), tau=st.sampled_from([0.005, 0.025]))
 @settings(max_examples=10)
@@ -131,14 +144,7 @@ def test_remark1_second_order_is_the_weighted_derivative_of_the_sensitivities(se
     lam = rng.normal(size=(H + 1, n, 2))
     M = pr.run(theta, E_hist, u_hist).second_order(lam)
     np.testing.assert_allclose(M, M.T, atol=1e-12)
-    h = 1e-5
-    fd = np.empty((pr.P, pr.P))
-    for p in range(pr.P):
-        tp, tm = theta.copy(), theta.copy()
-        tp[p] += h
-        tm[p] -= h
-        dS = (pr.run(tp, E_hist, u_hist).S - pr.run(tm, E_hist, u_hist).S) / (2 * h)
-        fd[p] = np.einsum("tnk,tnkq->q", lam[1:], dS[1:])  # tick 0 is the history's: no gain moves it
+    fd = _second_order_by_differences(pr, theta, E_hist, u_hist, lam)
     np.testing.assert_allclose(M, fd, atol=1e-6 * (1 + np.abs(fd).max()))
     assert np.abs(fd).max() > 1e-3  # the gains' products make E non-affine jointly: the term is there to check
 
@@ -166,14 +172,7 @@ def test_second_order_at_the_edges_of_its_structure(case):
     E_hist, u_hist = rng.normal(size=(mm + 1, n, 2)), rng.normal(size=(model.m + 1, n, 2))
     lam = rng.normal(size=(H + 1, n, 2))
     M = pr.run(theta, E_hist, u_hist).second_order(lam)
-    h = 1e-5
-    fd = np.empty((pr.P, pr.P))
-    for p in range(pr.P):
-        tp, tm = theta.copy(), theta.copy()
-        tp[p] += h
-        tm[p] -= h
-        dS = (pr.run(tp, E_hist, u_hist).S - pr.run(tm, E_hist, u_hist).S) / (2 * h)
-        fd[p] = np.einsum("tnk,tnkq->q", lam[1:], dS[1:])
+    fd = _second_order_by_differences(pr, theta, E_hist, u_hist, lam)
     np.testing.assert_allclose(M, fd, atol=1e-6 * (1 + np.abs(fd).max()))
     if case == "horizon within the delay":
         assert not M.any()

@@ -255,9 +255,9 @@ def _solve_selected(run, x, info):
     along the step, Nocedal & Wright Alg. 18.3) where the merit rejects it while the rows came out worse than
     linearized (the Maratos effect), or where it rated below ``_GOOD`` and slid off a curved row it was to follow
     (:func:`_off_bound`); the best-rated of step and corrections goes on.  A rejected step keeps the model of the
-    last iterate and shrinks the radius.  Every accepted
-    iterate is re-checked on the full set (Eqs. (23)-(25)); when a left-out row is the most violated one, the
-    selection is extended there before the next QP (the selection is valid near the warm start only).  Where the
+    last iterate and shrinks the radius.  Every accepted iterate is re-checked on the full set (Eqs. (23)-(25));
+    when a left-out row is the most violated one, the selection is extended there before the next QP (the
+    selection is valid near the warm start only).  Where the
     step started from an iterate a step taken found inside the full set, it is withdrawn instead (not from the
     start: there the rows were selected, and withdrawing its first step gave more fallback ticks, D11): the next
     QP is solved at the same point and radius, with a new model for the added rows' Jacobian (constraint
