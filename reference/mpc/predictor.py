@@ -111,11 +111,19 @@ class Prediction:
         Inputs computed at ticks ``0..H-1`` [m/s].
     """
 
-    __slots__ = ("E", "U", "_predictor", "_work", "_S")
+    __slots__ = ("E", "_U", "_predictor", "_work", "_S")
 
-    def __init__(self, predictor, E, U, work):
-        self.E, self.U = E, U
+    def __init__(self, predictor, E, inputs, work):
+        self.E, self._U = E, inputs  # (K per tick, the errors they multiply) until U is first read
         self._predictor, self._work, self._S = predictor, work, None
+
+    @property
+    def U(self):
+        """Inputs ``u[0..H-1] = K_{b(n)} E[n - m_meas]`` computed at ticks ``0..H-1``, shape (H, N, 2) [m/s]."""
+        if isinstance(self._U, tuple):
+            Kt, Ed = self._U
+            self._U = Kt @ Ed
+        return self._U
 
     @property
     def S(self):
@@ -230,6 +238,8 @@ class Predictor:
         self.nb = int(max(self.bt.max(initial=-1), self.p_block.max(initial=-1))) + 1  # blocks with a tick or a parameter
         # mask[n, p] = 1 if the input at tick n uses parameter p
         self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
+        tick, p = np.nonzero(self.mask)  # K_{b(n)}[i, j] = theta_p: positions in the flat (H, N, N) gains per tick
+        self._kt_at, self._kt_p = (tick * n + self.p_row[p]) * n + self.p_col[p], p
         if method is None:
             method = "banded" if n <= BANDED_MAX_ROBOTS else "chunked"
         if method not in ("banded", "chunked"):
@@ -252,10 +262,10 @@ class Predictor:
         return K
 
     def _gains_per_tick(self, theta):
-        Kt = np.zeros((self.H, self.n, self.n))
-        act = self.bt >= 0
-        Kt[act] = self.gains(theta)[self.bt[act]]
-        return Kt
+        """``K_{b(n)}`` (H, N, N) of each future tick (zero where ``b(n) = -1``)."""
+        Kt = np.zeros(self.H * self.n * self.n)
+        Kt[self._kt_at] = theta[self._kt_p]
+        return Kt.reshape(self.H, self.n, self.n)
 
     def run(self, theta, E_hist, u_hist):
         """Predict ``E[0..H]`` and ``U[0..H-1]`` at the gains ``theta`` (Eq. (22) discretized, Remark 1).
@@ -283,9 +293,9 @@ class Predictor:
         """
         if self.method == "chunked":
             Efull, _, Kt = self._chunked(theta, E_hist, u_hist, False)
-            return Prediction(self, Efull[self.mm :], Kt @ Efull[: self.H], (theta, E_hist, u_hist))
-        E, U, work = self._banded_errors(theta, E_hist, u_hist)
-        return Prediction(self, E, U, work)
+            return Prediction(self, Efull[self.mm :], (Kt, Efull[: self.H]), (theta, E_hist, u_hist))
+        E, inputs, work = self._banded_errors(theta, E_hist, u_hist)
+        return Prediction(self, E, inputs, work)
 
     def _banded_twin(self):
         """The banded :class:`Predictor` of this structure (for :meth:`Prediction.second_order`), built once."""
@@ -304,69 +314,80 @@ class Predictor:
         n, m, mm, H, model = self.n, self.m, self.mm, self.H, self.model
         # band storage of the system matrix (LAPACK, lower): ab[k, c] = A[c + k, c]
         self.kd = (m + mm + 3) * n - 1
-        I, J = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
         ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
         ab[0] = 1.0
-        self._ab = ab
-        self._ad = -np.tile(model.Ad, max(H - 1, 0))  # added after the gain entries (they share a diagonal if m + mm = 0)
+        ab[n, : max(H - 1, 0) * n] = -np.tile(model.Ad, max(H - 1, 0))
+        self._ab = ab  # the band at zero gains
         # E[t'] (t' >= 1) enters the row of tick t' + 1 + m + mm through the input of tick t' + mm (G_0),
-        # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1)
-        self._band = []
+        # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1): entry -G_i theta_p of
+        # each parameter p = (b, i, j) in use at that input's tick, at its position in the band's column-major
+        # memory (one flat update per prediction; added, since it shares the A_d diagonal if m + mm = 0)
+        at, coef, par = [], [], []
         for lag, G in ((1, model.G0), (2, model.G1)):
-            tp = np.arange(1, H - m - mm - lag + 1)
-            k = np.broadcast_to((lag + m + mm) * n + I - J, (len(tp), n, n))
-            c = ((tp - 1) * n)[:, None, None] + J[None]
-            # the entries' positions in the band's column-major memory: one flat assignment per lag per prediction
-            self._band.append(((k + c * (self.kd + 1)).ravel(), tp + mm, -G[None, :, None]))
-        self._g0p = model.G0[self.p_row][None, :, None]
-        self._g1p = model.G1[self.p_row][None, :, None]
-        # (columns, first unknown row) per block whose inputs act within the horizon (a slice when the
-        # block's parameters are contiguous, as MPCController orders them)
+            tick, p = np.nonzero(self.mask[1 + mm : max(H - m - lag + 1, 1 + mm)] > 0)  # input ticks 1 + mm..
+            tp = tick + 1  # the error's tick t'
+            k = (lag + m + mm) * n + self.p_row[p] - self.p_col[p]
+            at.append(k + ((tp - 1) * n + self.p_col[p]) * (self.kd + 1))
+            coef.append(-G[self.p_row[p]])
+            par.append(p)
+        self._band_at, self._band_coef, self._band_p = np.concatenate(at), np.concatenate(coef), np.concatenate(par)
+        # the direct terms in (parameter, coordinate, tick) order, whose inner loops run over the ticks
+        self._g0c = model.G0[self.p_row][:, None, None]
+        self._g1c = model.G1[self.p_row][:, None, None]
+        self._maskT = np.ascontiguousarray(self.mask.T)[:, None, :]  # (P, 1, H)
+        # per block whose inputs act within the horizon: its columns (a slice when the block's parameters are
+        # contiguous, as MPCController orders them), the index t0 of its first unknown tick (rows t0 n.., the errors
+        # of ticks t0 + 1..), the span of ticks its direct terms reach (its inputs' ticks plus m and m + 1), and
+        # their positions in the column-major right-hand side of its solve (column 2 c + k: its c-th parameter's
+        # coordinate k)
         self._blocks = []
         for b in np.unique(self.p_block):
             ticks = np.flatnonzero(self.bt == b)
             cols = np.flatnonzero(self.p_block == b)
             if len(ticks) and ticks[0] + m + 1 <= H:
+                t0, rows = int(ticks[0] + m), self.p_row[cols]
+                span = min(int(ticks[-1]) + m + 2, H) - t0
+                s = np.arange(span)
+                at = (np.arange(2 * len(cols)).reshape(-1, 2, 1) * ((H - t0) * n) + s * n + rows[:, None, None])
                 if np.all(np.diff(cols) == 1):
                     cols = slice(int(cols[0]), int(cols[-1]) + 1)
-                self._blocks.append((cols, int(ticks[0] + m) * n))
+                self._blocks.append((cols, t0, span, at.ravel()))
 
     def _banded_errors(self, theta, E_hist, u_hist):
         n, H, m, mm = self.n, self.H, self.m, self.mm
         model = self.model
         Kt = self._gains_per_tick(theta)
         ab = self._ab.copy(order="F")
-        flat = ab.reshape(-1, order="F")  # a view: the copy is column-major
-        for at, tick, G in self._band:
-            flat[at] = (G * Kt[tick]).ravel()
-        ab[n, : len(self._ad)] += self._ad
-        # history terms: inputs already sent (ticks < 0) and inputs of ticks 0..mm, which use E[<= 0] only
-        Uk = np.zeros((m + 1 + H, n, 2))
-        Uk[: m + 1] = u_hist
+        ab.reshape(-1, order="F")[self._band_at] += self._band_coef * theta[self._band_p]  # a view: column-major
+        # history terms: inputs already sent (ticks < 0) and inputs of ticks 0..mm, which use E[<= 0] only; they
+        # reach the rows of ticks 1..m + mm + 2
         q = min(mm + 1, H)
+        Uk = np.zeros((m + 2 + q, n, 2))  # input ticks -(m + 1)..q, the last one zero
+        Uk[: m + 1] = u_hist
         Uk[m + 1 : m + 1 + q] = Kt[:q] @ E_hist[:q]
-        rhs = model.G0[None, :, None] * Uk[1 : H + 1] + model.G1[None, :, None] * Uk[:H]
+        L = min(H, m + 1 + q)
+        rhs = np.zeros((H, n, 2))
+        rhs[:L] = model.G0[None, :, None] * Uk[1 : L + 1] + model.G1[None, :, None] * Uk[:L]
         rhs[0] += model.Ad[:, None] * E_hist[mm]
         Efull = np.concatenate([E_hist, _tb_solve(ab, rhs.reshape(H * n, 2)).reshape(H, n, 2)])  # ticks -mm..H
-        return Efull[mm:], Kt @ Efull[:H], (ab, Efull)
+        return Efull[mm:], (Kt, Efull[:H]), (ab, Efull)
 
     def _banded_sensitivities(self, ab, Efull):
-        n, H, P = self.n, self.H, self.P
+        n, H, P, m = self.n, self.H, self.P, self.m
         S = np.zeros((H + 1, n, 2, P))
         if P:
-            # R[t - 1, p] = G_0 D_p[t-1-m] + G_1 D_p[t-2-m] on row i_p (the only non-zero row of D_p)
-            Dp = np.zeros((self.m + 1 + H, P, 2))  # input ticks -(m+1)..H-1, zero before tick 0
-            Dp[self.m + 1 :] = Efull[:H, self.p_col, :] * self.mask[:, :, None]
-            R = self._g0p * Dp[1 : H + 1] + self._g1p * Dp[:H]  # (H, P, 2)
+            # D[p, k, tau] = D_p at input tick tau (row i_p, the only non-zero one): E_j[k] at tick tau - m_meas
+            D = np.ascontiguousarray(Efull[:H].transpose(1, 2, 0))[self.p_col] * self._maskT  # (P, 2, H)
+            # R[p, k, s] = G_0 D_p[s - m] + G_1 D_p[s - m - 1], on the row of tick s + 1
+            R = np.zeros((P, 2, H))
+            R[:, :, m:] = self._g0c * D[:, :, : max(H - m, 0)]
+            R[:, :, m + 1 :] += self._g1c * D[:, :, : max(H - m - 1, 0)]
             flat = S[1:].reshape(H * n, 2, P)
-            for cols, r0 in self._blocks:
-                t0 = r0 // n  # r0 is a multiple of n: the block's first row tick, minus 1
-                rows = self.p_row[cols]
-                w = len(rows)
-                b = np.zeros((H - t0, n, w, 2))
-                b[:, rows, np.arange(w), :] = R[t0:, cols, :]
-                x = _tb_solve(ab[:, r0:], b.reshape((H - t0) * n, 2 * w))
-                flat[r0:, :, cols] = x.reshape(-1, w, 2).transpose(0, 2, 1)
+            for cols, t0, span, at in self._blocks:
+                b = np.zeros(((H - t0) * n, at.size // span), order="F")
+                b.reshape(-1, order="F")[at] = R[cols, :, t0 : t0 + span].ravel()  # a view: b is column-major
+                x = _tb_solve(ab[:, t0 * n :], b, overwrite=True)  # (rows, 2w), column-major
+                flat[t0 * n :, :, cols] = x.T.reshape(-1, 2, (H - t0) * n).transpose(2, 1, 0)
         return S
 
     # -- chunked -----------------------------------------------------------------
@@ -459,10 +480,10 @@ class Predictor:
         return Z[:, :, :, 0], S, Kt
 
 
-def _tb_solve(ab, b, trans="N"):
+def _tb_solve(ab, b, trans="N", overwrite=False):
     """Solve ``A x = b`` (``A^T x = b`` with ``trans="T"``), ``A`` unit lower triangular in LAPACK band storage
-    ``ab`` (Remark 1 predictor)."""
-    x, info = dtbtrs(ab, b, uplo="L", trans=trans, diag="U")
+    ``ab`` (Remark 1 predictor); ``overwrite``: in ``b`` itself where it is column-major (no copy)."""
+    x, info = dtbtrs(ab, b, uplo="L", trans=trans, diag="U", overwrite_b=int(overwrite))
     if info != 0:
         raise SolverError(f"banded triangular solve (LAPACK dtbtrs): expected info = 0, got {info}")
     return x
