@@ -119,7 +119,8 @@ def pair_rows(q, pairs, Rc1, ticks=None, S=None):
         diff = q[..., i, :] - q[..., j, :]
     else:
         diff = q[ticks, i] - q[ticks, j]
-    nrm = np.linalg.norm(diff, axis=-1)
+    dx, dy = diff[..., 0], diff[..., 1]
+    nrm = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm's arithmetic, without its reduction over a 2-long axis
     g = nrm - Rc1
     if S is None:
         return g

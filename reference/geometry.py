@@ -255,8 +255,8 @@ def signed_rect_distance_rows(p, rects, want_grad=False):
     """
     x, y = p[..., 0], p[..., 1]
     x0, y0, x1, y1 = rects[..., 0], rects[..., 1], rects[..., 2], rects[..., 3]
-    dx = x - np.clip(x, x0, x1)
-    dy = y - np.clip(y, y0, y1)
+    dx = x - np.minimum(np.maximum(x, x0), x1)  # np.clip's arithmetic, without its wrapper's cost
+    dy = y - np.minimum(np.maximum(y, y0), y1)
     outside = np.sqrt(dx * dx + dy * dy)
     is_out = outside > 0
     if is_out.all():  # every point outside (the MPC's rows, nearly always): the edges' depths are not needed

@@ -187,6 +187,7 @@ class MPCProblem:
         self._cons = None  # selected constraint values at the cached x
         self._viol = None  # full-set violation at the cached x
         self._rows = None  # full_rows at the cached x
+        self._q = None  # positions at the cached x
         self._rects = np.asarray(self.obstacles, float).reshape(-1, 4)
         self._held = np.argwhere(np.asarray(self.obs_mask, bool).reshape(self.pred.n, -1))  # (robot, obstacle)
 
@@ -204,7 +205,7 @@ class MPCProblem:
             self.n_eval += 1
             self._prediction = self.pred.run(self.scale * x, self.E_hist, self.u_hist)
             self._E = self._prediction.E
-            self._key, self._cons, self._viol, self._rows = key, None, None, None
+            self._key, self._cons, self._viol, self._rows, self._q = key, None, None, None, None
         if sens:
             self._prediction.S
 
@@ -253,15 +254,21 @@ class MPCProblem:
             self._rows = (self._pair_full(), self._obs_full(), self._term_rows())
         return self._rows
 
+    def _positions(self):
+        """Predicted positions ``q_d + E`` at ticks ``0..H`` at the cached x (computed once per x)."""
+        if self._q is None:
+            self._q = self.qd + self._E
+        return self._q
+
     def _pair_full(self):
-        return pair_rows((self.qd + self._E)[1:], self.pairs, self.rc1)
+        return pair_rows(self._positions()[1:], self.pairs, self.rc1)
 
     def _obs_full(self):
         H, n = self.pred.H, self.pred.n
         d = np.full((H, n, len(self._rects)), _NOT_HELD)
         if len(self._held):
             i, k = self._held[:, 0], self._held[:, 1]
-            d[:, i, k] = obstacle_rows((self.qd + self._E)[1:], self._rects, self.rc2, pairs=self._held)
+            d[:, i, k] = obstacle_rows(self._positions()[1:], self._rects, self.rc2, pairs=self._held)
         return d
 
     def _term_rows(self, jac=False):
@@ -279,7 +286,7 @@ class MPCProblem:
         for vals in self.full_rows(x):
             if vals.size:
                 v = max(v, float(-vals.min()))
-        if not (np.isfinite(v) and np.all(np.isfinite(self._E))):
+        if not (np.isfinite(v) and np.isfinite(self._E).all()):
             v = np.inf  # a non-finite prediction is never feasible
         self._viol = max(v, 0.0)
         return self._viol
@@ -324,7 +331,7 @@ class MPCProblem:
 
     def _selected(self, jac):
         """Values (and Jacobians in theta) of the selected pair, obstacle and terminal rows at the cached x."""
-        q = self.qd + self._E
+        q = self._positions()
         S = self._prediction.S if jac else None
         empty = (np.zeros((0,)), np.zeros((0, self.pred.P))) if jac else np.zeros((0,))
         pair = obst = empty
