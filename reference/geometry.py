@@ -227,6 +227,10 @@ def nearest_point(points, rect):
 # Signed distance to an obstacle (Eqs. (6), (19), (23), (27))
 # ---------------------------------------------------------------------------
 
+#: Below this distance [m] ``dx^2 + dy^2`` leaves the normal floating-point range and loses digits.
+_SQUARE_UNDERFLOW = 1e-150
+
+
 def signed_rect_distance_rows(p, rects, want_grad=False):
     """Signed distance (and its gradient) of points to rectangles, broadcast (Eqs. (6), (19), (23)).
 
@@ -258,6 +262,9 @@ def signed_rect_distance_rows(p, rects, want_grad=False):
     dx = x - np.minimum(np.maximum(x, x0), x1)  # np.clip's arithmetic, without its wrapper's cost
     dy = y - np.minimum(np.maximum(y, y0), y1)
     outside = np.sqrt(dx * dx + dy * dy)
+    small = outside < _SQUARE_UNDERFLOW
+    if small.any():  # dx^2 + dy^2 below the normal range: hypot, which does not square (a unit gradient still)
+        outside = np.where(small, np.hypot(dx, dy), outside)
     is_out = outside > 0
     if is_out.all():  # every point outside (the MPC's rows, nearly always): the edges' depths are not needed
         return (outside, np.stack([dx / outside, dy / outside], axis=-1)) if want_grad else outside

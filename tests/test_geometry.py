@@ -104,6 +104,7 @@ def test_bad_rectangles_raise_naming_the_argument():
 
 
 @given(st.lists(st.tuples(st.floats(-3, 5), st.floats(-3, 4)), min_size=2, max_size=12))
+@example(pts=[(0.0, 0.0), (0.0, -6.990406242872727e-160)])  # squared distance below the normal range (hypothesis)
 def test_signed_rect_distance_rows_is_the_same_point_by_point_with_or_without_a_point_inside(pts):
     """``signed_rect_distance_rows`` on a batch equals its value on each point alone, bit for bit: a batch with a
     point inside takes the general path, a single point outside the all-outside one; the gradient is the unit
