@@ -323,7 +323,10 @@ class MPCProblem:
             new = self._changeable(np.argwhere(vals < 0.0))
             known = {tuple(r) for r in have.tolist()}
             if any(tuple(r) not in known for r in new.tolist()):
-                setattr(self, name, np.unique(np.vstack([have, new, _thin(vals, prune, 1, self.pred.m)]), axis=0))
+                # the union, in lexicographic order (np.unique's over rows), as flat indices of ``vals``
+                rows = (have, new, _thin(vals, prune, 1, self.pred.m))
+                flat = np.unique(np.concatenate([np.ravel_multi_index(tuple(r.T), vals.shape) for r in rows]))
+                setattr(self, name, np.stack(np.unravel_index(flat, vals.shape), axis=1))
                 added = True
         if added:
             self._cons = None
