@@ -69,8 +69,14 @@ def pair_indices(n):
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"n: expected an integer number of robots >= 1, got {n!r}")
-    i, j = np.triu_indices(int(n), k=1)
-    return np.column_stack([i, j]).astype(int)
+    pairs = _PAIRS.get(int(n))
+    if pairs is None:  # built once per N (the MPC asks at every tick)
+        i, j = np.triu_indices(int(n), k=1)
+        pairs = _PAIRS[int(n)] = np.column_stack([i, j]).astype(int)
+    return pairs.copy()
+
+
+_PAIRS = {}  # pair_indices by N
 
 
 # ---------------------------------------------------------------------------

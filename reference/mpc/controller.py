@@ -333,8 +333,8 @@ class MPCController:
         if self.block_ticks is None:
             return np.zeros(H, int), [("all", 0)]
         absb = (k + np.arange(H)) // self.block_ticks
-        uniq = np.unique(absb)
-        return absb - uniq[0], [("abs", int(b)) for b in uniq]
+        first = int(absb[0])  # absb runs through every integer from absb[0] to absb[-1]
+        return absb - first, [("abs", b) for b in range(first, int(absb[-1]) + 1)]
 
     def _pairs_to_couple(self, qd, closest):
         """Pairs of the graph whose desired distance comes below ``Rc1 + couple`` in the horizon (Eqs. (14), (24)).
@@ -343,7 +343,7 @@ class MPCController:
         edge at some tick of the horizon, at the desired positions ``qd`` (:mod:`reference.graph`).
         """
         lim = self.rc1 + self.settings.couple
-        near = [(int(i), int(j)) for (i, j), d in zip(pair_indices(self.n), closest) if d < lim]
+        near = [(i, j) for i, j in pair_indices(self.n)[np.asarray(closest) < lim].tolist()]
         return self.graph.filter_pairs(near, qd)
 
     def _decision_variables(self, blocks, couple):

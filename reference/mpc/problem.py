@@ -178,7 +178,9 @@ class MPCProblem:
 
     def __post_init__(self):
         # weight of ||E[n]||^2 at ticks 0..H: the stage cost (from tick 1) plus the terminal weights
-        self._w = self.w_stage * np.r_[0.0, np.ones(self.pred.H)] + self.w_term
+        self._w = np.full(self.pred.H + 1, float(self.w_stage))
+        self._w[0] = 0.0
+        self._w += self.w_term
         self._key = None
         self.n_eval = 0
         self.pairs = pair_indices(self.pred.n)
