@@ -359,33 +359,45 @@ class Planner:
             p, v, _ = _shift_out(p, v, sg * nu, sg * nu_dot, self._obstacles[k], self._clearance)
         return p, v
 
-    def desired_series(self, times):
-        """Corrected desired positions and velocities of all robots at many times (Eq. (8) ``q_id``, ``qdot_id``).
+    def desired_series(self, times, robots=None):
+        """Corrected desired positions and velocities of the robots at many times (Eq. (8) ``q_id``, ``qdot_id``).
 
         Vectorized over ``times`` (no loop over samples); implements the
         Section 2 correction for the current knowledge, without mutating it.
+        Each robot's path depends on its own detections only.
 
         Parameters
         ----------
         times : array_like, shape (T,)
             Times [s] (any order; held outside each path's ``[0, duration]``).
+        robots : array_like of int, optional
+            Which robots, in this order (default: all).
 
         Returns
         -------
-        qd : ndarray, shape (T, N, 2)
-            Desired positions [m].
-        qd_dot : ndarray, shape (T, N, 2)
+        qd : ndarray, shape (T, R, 2)
+            Desired positions [m] of the ``R`` robots (``R = N`` by default).
+        qd_dot : ndarray, shape (T, R, 2)
             Desired velocities [m/s] (exact derivative of the corrected path;
             one-sided at kinks, see the module docstring).
+
+        Raises
+        ------
+        ParameterError
+            A robot index outside ``0..N-1``.
         """
         t = as_array("times", times, (None,))
-        T, N = t.shape[0], self.n_robots
-        qd = np.empty((T, N, 2))
-        qd_dot = np.empty((T, N, 2))
-        for i in range(N):
+        N = self.n_robots
+        which = range(N) if robots is None else [int(i) for i in np.asarray(robots, int).reshape(-1)]
+        bad = [i for i in which if not 0 <= i < N]
+        if bad:
+            raise ParameterError(f"robots: expected indices in 0..{N - 1}, got {bad[0]}")
+        qd = np.empty((t.shape[0], len(which), 2))
+        qd_dot = np.empty((t.shape[0], len(which), 2))
+        for c, i in enumerate(which):
             p, v = self._robot_desired(i, t)
-            qd[:, i, :] = p
-            qd_dot[:, i, :] = v
+            qd[:, c, :] = p
+            qd_dot[:, c, :] = v
         return qd, qd_dot
 
     def desired(self, t):

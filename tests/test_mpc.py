@@ -875,35 +875,65 @@ def test_eq29_is_checked_at_the_age_bound_not_the_largest_uplink_delay():
 # ----------------------------------------------------------------------------- the loop
 
 
-def test_desired_cache_is_the_planner_before_and_after_a_detection():
-    """MPCController._desired (cached per tick) equals a fresh planner query, also after the paths were bent."""
+def test_desired_cache_is_the_planner_before_and_after_a_detection(monkeypatch):
+    """MPCController._desired (a DesiredWindow) equals a fresh planner query bit for bit, also after the paths were
+    bent; at the detection it re-plans the robots whose detections changed, over the window it had."""
+    from reference.mpc.desired import DesiredWindow
+    from reference.planner import Planner
+
+    calls = []
+    series = Planner.desired_series
+
+    def counted(self, times, robots=None):
+        calls.append(None if robots is None else list(robots))
+        return series(self, times, robots)
+
+    monkeypatch.setattr(Planner, "desired_series", counted)
     sc = load_scenario(PAPER_TOML)
     ctrl = MPCController.from_scenario(sc)
     run_scenario(sc, ctrl, seed=1, duration=3.1)  # the first detection is at t = 3.00 s
     planner = ctrl.ctx.planner
-    assert planner.detected.any()
+    assert planner.detected.any() and isinstance(ctrl._desired, DesiredWindow)
+    changed = np.flatnonzero(planner.detected.any(axis=1)).tolist()
+    assert calls[0] is None and changed in calls  # a full window first; at the detection the detecting robot
     ticks = np.arange(250, 420)
-    np.testing.assert_allclose(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0], atol=1e-12)
+    np.testing.assert_array_equal(ctrl._desired(ticks), series(planner, ticks * ctrl.delta)[0])
     assert len(ctrl._predictors) >= 1
 
 
-def test_horizon_terms_are_gamma_bound_and_the_closest_pair_distances_of_each_tick_horizon():
-    """MPCController._horizon_terms (minima of per-tick values cached with the desired window) gives, at every
-    tick of a run through the first detection, exactly Eq. (28)'s gamma_bound and the pairs' smallest distances
-    on that tick's horizon."""
+def test_desired_series_of_some_robots_is_their_columns_and_names_a_bad_index():
+    from reference.assemble import build_planner
+
+    planner = build_planner(load_scenario(PAPER_TOML))
+    t = np.linspace(0.0, 20.0, 57)
+    qd, v = planner.desired_series(t)
+    qs, vs = planner.desired_series(t, robots=[2, 0])
+    np.testing.assert_array_equal(qs, qd[:, [2, 0]])
+    np.testing.assert_array_equal(vs, v[:, [2, 0]])
+    assert planner.desired_series(t, robots=[])[0].shape == (57, 0, 2)
+    with pytest.raises(ParameterError, match=r"robots: expected indices in 0\.\.2, got 3"):
+        planner.desired_series(t, robots=[0, 3])
+
+
+def test_horizon_terms_are_gamma_bound_and_the_closest_pair_distances_of_each_tick_horizon(monkeypatch):
+    """DesiredWindow.horizon (minima of per-tick values cached with the desired window) gives, at every tick of a
+    run through the first detection, exactly Eq. (28)'s gamma_bound and the pairs' smallest distances on that
+    tick's horizon."""
+    from reference.mpc.desired import DesiredWindow, held_obstacles
+
     sc = load_scenario(PAPER_TOML)
     ctrl = MPCController.from_scenario(sc)
-    fresh, seen = ctrl._horizon_terms, []
+    fresh, seen = DesiredWindow.horizon, []
 
-    def checked(k):
-        qd, gamma, closest = fresh(k)
-        known, mask = ctrl._held_obstacles()
+    def checked(self, k, H):
+        qd, gamma, closest = fresh(self, k, H)
+        known, mask = held_obstacles(self.planner)
         assert gamma == gamma_bound(qd, known, ctrl.rc1, ctrl.rc2, mask=mask)
         np.testing.assert_array_equal(closest, pair_distances(qd).min(axis=0))
         seen.append((k, gamma))
         return qd, gamma, closest
 
-    ctrl._horizon_terms = checked
+    monkeypatch.setattr(DesiredWindow, "horizon", checked)
     run_scenario(sc, ctrl, seed=1, duration=3.2)  # the first detection is at t = 3.00 s
     assert ctrl.ctx.planner.detected.any() and len(seen) > 300
     assert seen[0][1] > 0 > seen[-1][1]  # the bent paths come below Rc1: gamma <= 0 after the detection

@@ -32,7 +32,7 @@ from reference.geometry import pair_distances
 from reference.interfaces import ControlContext
 from reference.mpc import MPCController, MPCProblem, Predictor, resolve_settings
 from reference.mpc.checks import fates_uncertain
-from reference.mpc.controller import DESIRED_AHEAD, DESIRED_BEHIND
+from reference.mpc.desired import DESIRED_AHEAD, DESIRED_BEHIND
 from reference.scenario import scenario_from_dict
 from reference.scenario_sections import ControllerParams
 
@@ -540,7 +540,7 @@ def test_eq29_is_strict_at_a_loop_delay_equal_to_its_bound():
 
 
 def test_desired_positions_cache_keeps_the_window_in_use_and_answers_the_planner():
-    """MPCController._desired caches the planner's desired positions over a window of ticks and refills it when a
+    """MPCController._desired (a DesiredWindow) caches the planner's desired positions over a window of ticks and refills it when a
     tick falls outside; what it returns is the planner's answer either way (Section 2)."""
     sc = _scenario()
     ctrl = MPCController(resolve_settings(horizon=0.01), 1.0, 0.9, 0.75)
@@ -549,10 +549,11 @@ def test_desired_positions_cache_keeps_the_window_in_use_and_answers_the_planner
     for lo in (0, 200, 400, 600, 601, 1200, 5):
         ticks = np.arange(lo, lo + 300)
         np.testing.assert_array_equal(ctrl._desired(ticks), planner.desired_series(ticks * ctrl.delta)[0])
-        assert ctrl._qd_lo <= lo and ctrl._qd_lo + len(ctrl._qd) >= lo + 300  # the window in use is held
-        assert len(ctrl._qd) <= DESIRED_BEHIND + 300 + DESIRED_AHEAD  # and no more than it and the margins
+        window = ctrl._desired
+        assert window.lo <= lo and window.lo + len(window.qd) >= lo + 300  # the window in use is held
+        assert len(window.qd) <= DESIRED_BEHIND + 300 + DESIRED_AHEAD  # and no more than it and the margins
     calls = []
-    planner.desired_series = lambda t, f=planner.desired_series: calls.append(len(t)) or f(t)
+    planner.desired_series = lambda t, robots=None, f=planner.desired_series: calls.append(len(t)) or f(t, robots)
     for k in range(2000, 2000 + DESIRED_AHEAD + 2):  # as in a run: each tick its samples' past, then its horizon
         ctrl._desired(np.arange(k - 5, k + 1))
         ctrl._desired(np.arange(k, k + 300))
@@ -669,10 +670,10 @@ def test_desired_positions_are_not_recomputed_for_the_window_already_held():
     ctrl = MPCController(resolve_settings(horizon=0.01), 1.0, 0.9, 0.75)
     ctrl.reset(_context(sc))
     planner, calls = ctrl.ctx.planner, []
-    planner.desired_series = lambda t, f=planner.desired_series: calls.append(len(t)) or f(t)
+    planner.desired_series = lambda t, robots=None, f=planner.desired_series: calls.append(len(t)) or f(t, robots)
     ctrl._desired(np.arange(40, 90))
     ctrl._desired(np.arange(40, 90))
-    first = ctrl._qd_lo
+    first = ctrl._desired.lo
     assert first == 40 - DESIRED_BEHIND
     ctrl._desired(np.arange(first, first + 1))  # the window's first tick
     ctrl._desired(np.arange(first + DESIRED_BEHIND + 50 + DESIRED_AHEAD - 1, first + DESIRED_BEHIND + 50 + DESIRED_AHEAD))

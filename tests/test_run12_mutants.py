@@ -1,11 +1,11 @@
 """Properties of the MPC tick set-up and the chunked predictor that mutation run 12 found unprotected.
 
 Run 12 mutated the functions changed on the day of commit ``025e63f``: ``constraints.gamma_bound`` and
-``gamma_per_sample``, ``MPCController._problem``, ``_pairs_to_couple``, ``_desired``, ``_horizon_terms`` and
-``reset``, ``MPCProblem.__post_init__``, ``evaluate`` and ``full_rows``, ``predictor.coupling_blocks`` and
+``gamma_per_sample``, ``MPCController._problem``, ``_pairs_to_couple``, ``_desired``, ``_horizon_terms`` (both now
+:class:`reference.mpc.desired.DesiredWindow`) and ``reset``, ``MPCProblem.__post_init__``, ``evaluate`` and ``full_rows``, ``predictor.coupling_blocks`` and
 ``Predictor._init_chunked`` and ``_chunked``.  What these tests protect:
 
-- ``MPCController._horizon_terms``: ``gamma`` of Eq. (28) and each pair's smallest desired distance are those of
+- ``DesiredWindow.horizon``: ``gamma`` of Eq. (28) and each pair's smallest desired distance are those of
   the horizon's ticks ``k..k+H`` exactly (the minima of the cached per-tick values, the same numbers as
   :func:`reference.constraints.gamma_bound` and :func:`reference.geometry.pair_distances` on those samples);
 - the chunked predictor without any decision variable (``P = 0``): the free loop of Eq. (22) and empty
@@ -23,6 +23,7 @@ from reference.constraints import gamma_bound
 from reference.error_dynamics import predict, zoh_discretize
 from reference.geometry import pair_distances
 from reference.mpc import MPCController, Predictor, resolve_settings
+from reference.mpc.desired import held_obstacles
 from reference.scenario import scenario_from_dict
 from test_mpc_controller_mutants import _context
 
@@ -42,7 +43,7 @@ def _converging_scenario():
 
 @pytest.mark.parametrize("ticks", [(0,), (37, 38, 39), (500, 0, 900)])
 def test_horizon_terms_are_eq28_and_the_pair_distances_on_exactly_the_horizons_ticks(ticks):
-    """``_horizon_terms(k)``: the desired positions of ticks ``k..k+H``, ``gamma`` of Eq. (28) over them and each
+    """``DesiredWindow.horizon(k, H)``: the desired positions of ticks ``k..k+H``, ``gamma`` of Eq. (28) over them and each
     pair's smallest desired distance over them; bit for bit :func:`gamma_bound` and :func:`pair_distances` on those
     H + 1 samples (a minimum is exact), neither a tick short nor a tick more -- on a closing pair the smallest
     distance is at the last tick ``k + H``, and the tick after it is closer still.  Checked on the first call after
@@ -51,9 +52,9 @@ def test_horizon_terms_are_eq28_and_the_pair_distances_on_exactly_the_horizons_t
     ctrl.reset(_context(_converging_scenario()))
     H = ctrl.H
     assert H == 20
-    known, obs_mask = ctrl._held_obstacles()
+    known, obs_mask = held_obstacles(ctrl.ctx.planner)
     for k in ticks:
-        qd, gamma, closest = ctrl._horizon_terms(k)
+        qd, gamma, closest = ctrl._desired.horizon(k, H)
         expect = ctrl.ctx.planner.desired_series((k + np.arange(H + 1)) * ctrl.delta)[0]
         np.testing.assert_array_equal(qd, expect)
         d = pair_distances(expect)  # (H + 1, 3): pairs (0, 1), (0, 2), (1, 2)

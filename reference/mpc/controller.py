@@ -47,15 +47,15 @@ import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
 from ..conditions import mu_lower_bound
-from ..constraints import gamma_per_sample
 from ..control_law import central_input_matrix
 from ..error_dynamics import zoh_discretize
 from ..estimation import DelayedErrors
-from ..geometry import pair_distances, pair_indices
+from ..geometry import pair_indices
 from ..graph import CommunicationGraph
 from ..exceptions import SolverError
 from ..interfaces import ControlOutput
 from .checks import check_conditions, fates_uncertain
+from .desired import DesiredWindow, held_obstacles
 from .predictor import Predictor, loop_delay_bound
 from .problem import MPCProblem, cost_weights
 from .settings import resolve_settings
@@ -84,11 +84,6 @@ _SCALE = 10.0
 # Horizon-floor of the cost scaling: the cost of a 1-mm error on every robot over the horizon [m^2].
 _COST_FLOOR = 1e-6
 
-# Ticks of desired positions computed past the largest tick asked for, and before the smallest, when the cache is
-# refilled: the horizon (ticks k..k+H) and the sample reconstruction (k-m_meas..k) then share one planner call per
-# DESIRED_AHEAD ticks, instead of one per tick.
-DESIRED_AHEAD = 256
-DESIRED_BEHIND = 64
 
 
 class _Budget(Exception):
@@ -195,10 +190,8 @@ class MPCController:
         self.block_ticks = max(1, int(round(min(st.block, 1e6) / self.delta))) if st.block < 1e8 else None
         self.estimator = DelayedErrors(self.model, protocol=context.protocol)  # samples and inputs sent (Fig. 2)
         self.prev_theta = {}  # absolute (block, i, j) -> value of the last plan
-        # desired positions (T, N, 2) of the ticks _qd_lo, _qd_lo + 1, ..., valid while the planner's detections
-        # are unchanged (_qd_version); with them each tick's gamma of Eq. (28) and pair distances (_horizon_terms)
-        self._qd, self._qd_lo, self._qd_version = np.empty((0, self.n, 2)), 0, None
-        self._qd_gamma = self._qd_pd = None
+        # desired positions over a window of ticks, with each tick's gamma of Eq. (28) and pair distances
+        self._desired = DesiredWindow(context.planner, self.delta, self.rc1, self.rc2)
         self._predictors = {}  # (m_meas, block pattern, parameters) -> Predictor (its band structure is reused)
         # the SQP's warm start across ticks (its QP solver is imported here: a missing package fails before a tick)
         self._sqp_state = SQPState(st.sqp_qp, st.sqp_warm) if st.solver == "sqp" else None
@@ -298,8 +291,8 @@ class MPCController:
         """
         st, model, H, n = self.settings, self.model, self.H, self.n
         u_hist = self.estimator.input_history(k)
-        qd, gamma, closest = self._horizon_terms(k)
-        known, obs_mask = self._held_obstacles()
+        qd, gamma, closest = self._desired.horizon(k, self.H)
+        known, obs_mask = held_obstacles(self.ctx.planner)
         use_terminal = st.terminal == "hard" or gamma > 0
         tau_ticks = max(1, int(round((self.ctx.tau_ca_bar + mm * self.delta) / self.delta)))
         term_ticks = np.arange(max(0, H - tau_ticks), H + 1)  # the window [t + Tp - tau, t + Tp] of Eq. (25)
@@ -314,18 +307,6 @@ class MPCController:
                           (max(gamma, 0.0) if use_terminal else None), term_ticks, w_stage, w_term, w_gain,
                           scale=_SCALE, thin=st.thin)
         return prob, keys, gamma
-
-    def _held_obstacles(self):
-        """The obstacles sensed so far and which robot is held to which (Eq. (23); Section 2: no prior map).
-
-        A robot is held to an obstacle's constraint once IT has sensed it: its desired path is then bent around
-        it.  Before that, the robot is farther than ``sensing_range`` (> ``Rc2``) from it, and its uncorrected
-        path may cut through the obstacle, which would make the problem infeasible for nothing.
-        """
-        planner = self.ctx.planner
-        det = planner.detected
-        cols = det.any(axis=0)
-        return planner.obstacles[cols], det[:, cols]
 
     def _blocks(self, k):
         """Absolute block of each future tick and the list of blocks (Remark 1; Eq. (A.5) shifting)."""
@@ -376,35 +357,6 @@ class MPCController:
             if v_shift > st.feas_tol and prob.violation(hold) < v_shift:
                 x0 = hold
         return shifted, x0
-
-    def _desired(self, ticks):
-        """Desired positions (T, N, 2) at ``ticks`` [m], cached until a detection bends a path (Section 2).
-
-        The cache is one window of consecutive ticks; a tick outside it recomputes the window from
-        ``DESIRED_BEHIND`` ticks before the smallest tick asked for to ``DESIRED_AHEAD`` ticks past the largest, in
-        one vectorized planner call.
-        """
-        planner = self.ctx.planner
-        ticks = np.asarray(ticks, dtype=int)
-        version = planner.detected.tobytes()
-        lo, hi = int(ticks.min()), int(ticks.max())
-        if version != self._qd_version or lo < self._qd_lo or hi >= self._qd_lo + len(self._qd):
-            window = np.arange(lo - DESIRED_BEHIND, hi + 1 + DESIRED_AHEAD)
-            self._qd, _ = planner.desired_series(window * self.delta)
-            self._qd_lo, self._qd_version = lo - DESIRED_BEHIND, version
-            known, obs_mask = self._held_obstacles()  # the detections of this version
-            self._qd_gamma = gamma_per_sample(self._qd, known, self.rc1, self.rc2, mask=obs_mask)
-            self._qd_pd = pair_distances(self._qd)
-        return self._qd[ticks - self._qd_lo]
-
-    def _horizon_terms(self, k):
-        """Desired positions at ticks ``k..k+H``, ``gamma`` of Eq. (28) over ``[t, t + Tp]`` and each pair's
-        smallest desired distance there [m]: minima of the window's per-tick values (:meth:`_desired`), the same
-        numbers as :func:`~reference.constraints.gamma_bound` and :func:`~reference.geometry.pair_distances` on
-        the horizon's samples."""
-        qd = self._desired(k + np.arange(self.H + 1))
-        idx = slice(k - self._qd_lo, k - self._qd_lo + self.H + 1)
-        return qd, float(self._qd_gamma[idx].min(initial=np.inf)), self._qd_pd[idx].min(axis=0, initial=np.inf)
 
     def _predictor(self, mm, bt, params):
         """The :class:`Predictor` of this structure, built once (Remark 1)."""

@@ -119,7 +119,8 @@ class Prediction:
 
     @property
     def U(self):
-        """Inputs ``u[0..H-1] = K_{b(n)} E[n - m_meas]`` computed at ticks ``0..H-1``, shape (H, N, 2) [m/s]."""
+        """Inputs ``u[0..H-1] = K_{b(n)} E[n - m_meas]`` computed at ticks ``0..H-1`` (Eq. (8)), shape (H, N, 2)
+        [m/s], computed on the first read."""
         if isinstance(self._U, tuple):
             Kt, Ed = self._U
             self._U = Kt @ Ed
