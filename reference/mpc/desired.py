@@ -32,6 +32,11 @@ def held_obstacles(planner):
     it.  Before that, the robot is farther than ``sensing_range`` (> ``Rc2``) from it, and its uncorrected
     path may cut through the obstacle, which would make the problem infeasible for nothing.
 
+    Parameters
+    ----------
+    planner : reference.planner.Planner
+        Its ``obstacles`` (n_obstacles, 4) and ``detected`` (N, n_obstacles).
+
     Returns
     -------
     obstacles : ndarray, shape (n, 4)

@@ -96,7 +96,8 @@ def coupling_blocks(pred):
         if np.array_equal(new, group):
             break
         group = new
-    out = [(np.flatnonzero(group == r), np.flatnonzero(group[pred.p_row] == r)) for r in np.unique(group)]
+    of_param = group[pred.p_row]
+    out = [(np.flatnonzero(group == r), np.flatnonzero(of_param == r)) for r in np.unique(group)]
     return [(robots, params) for robots, params in out if len(params)]
 
 
@@ -240,7 +241,7 @@ class Predictor:
         # mask[n, p] = 1 if the input at tick n uses parameter p
         self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
         tick, p = np.nonzero(self.mask)  # K_{b(n)}[i, j] = theta_p: positions in the flat (H, N, N) gains per tick
-        self._kt_at, self._kt_p = (tick * n + self.p_row[p]) * n + self.p_col[p], p
+        self._kt_at, self._kt_tick, self._kt_p = (tick * n + self.p_row[p]) * n + self.p_col[p], tick, p
         if method is None:
             method = "banded" if n <= BANDED_MAX_ROBOTS else "chunked"
         if method not in ("banded", "chunked"):
@@ -315,18 +316,26 @@ class Predictor:
         n, m, mm, H, model = self.n, self.m, self.mm, self.H, self.model
         # band storage of the system matrix (LAPACK, lower): ab[k, c] = A[c + k, c]
         self.kd = (m + mm + 3) * n - 1
-        ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
-        ab[0] = 1.0
-        ab[n, : max(H - 1, 0) * n] = -np.tile(model.Ad, max(H - 1, 0))
-        self._ab = ab  # the band at zero gains
+        key = (self.kd, H, model.Ad.tobytes())
+        ab = _ZERO_GAIN_BANDS.get(key)
+        if ab is None:  # the band at zero gains, shared by the predictors of one loop (never written: copied per run)
+            if len(_ZERO_GAIN_BANDS) > 64:
+                _ZERO_GAIN_BANDS.clear()
+            ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
+            ab[0] = 1.0
+            ab[n, : max(H - 1, 0) * n] = -np.broadcast_to(model.Ad, (max(H - 1, 0), n)).ravel()
+            ab.flags.writeable = False
+            _ZERO_GAIN_BANDS[key] = ab
+        self._ab = ab
         # E[t'] (t' >= 1) enters the row of tick t' + 1 + m + mm through the input of tick t' + mm (G_0),
         # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1): entry -G_i theta_p of
         # each parameter p = (b, i, j) in use at that input's tick, at its position in the band's column-major
         # memory (one flat update per prediction; added, since it shares the A_d diagonal if m + mm = 0)
         at, coef, par = [], [], []
         for lag, G in ((1, model.G0), (2, model.G1)):
-            tick, p = np.nonzero(self.mask[1 + mm : max(H - m - lag + 1, 1 + mm)] > 0)  # input ticks 1 + mm..
-            tp = tick + 1  # the error's tick t'
+            use = (self._kt_tick >= 1 + mm) & (self._kt_tick <= H - m - lag)  # input ticks 1 + mm..H - m - lag
+            p = self._kt_p[use]
+            tp = self._kt_tick[use] - mm  # the error's tick t'
             k = (lag + m + mm) * n + self.p_row[p] - self.p_col[p]
             at.append(k + ((tp - 1) * n + self.p_col[p]) * (self.kd + 1))
             coef.append(-G[self.p_row[p]])
@@ -342,15 +351,21 @@ class Predictor:
         # their positions in the column-major right-hand side of its solve (column 2 c + k: its c-th parameter's
         # coordinate k)
         self._blocks = []
-        for b in np.unique(self.p_block):
-            ticks = np.flatnonzero(self.bt == b)
-            cols = np.flatnonzero(self.p_block == b)
-            if len(ticks) and ticks[0] + m + 1 <= H:
-                t0, rows = int(ticks[0] + m), self.p_row[cols]
-                span = min(int(ticks[-1]) + m + 2, H) - t0
-                s = np.arange(span)
-                at = (np.arange(2 * len(cols)).reshape(-1, 2, 1) * ((H - t0) * n) + s * n + rows[:, None, None])
-                if np.all(np.diff(cols) == 1):
+        by_tick = np.argsort(self.bt, kind="stable")  # each block's first and last tick
+        ends = np.flatnonzero(np.diff(self.bt[by_tick])) + 1
+        used = self.bt[by_tick[np.concatenate([[0], ends])]]
+        first, last = by_tick[np.concatenate([[0], ends])], by_tick[np.concatenate([ends, [H]]) - 1]
+        by_block = np.argsort(self.p_block, kind="stable")  # the parameters of each block, in their order
+        blocks, starts = np.unique(self.p_block[by_block], return_index=True)
+        for b, lo, hi in zip(blocks.tolist(), starts.tolist(), starts[1:].tolist() + [self.P]):
+            at_b = int(np.searchsorted(used, b))
+            if at_b < len(used) and used[at_b] == b and first[at_b] + m + 1 <= H:
+                cols = by_block[lo:hi]
+                t0, rows = int(first[at_b] + m), self.p_row[cols]
+                span = min(int(last[at_b]) + m + 2, H) - t0
+                at = (np.arange(2 * len(cols)).reshape(-1, 2, 1) * ((H - t0) * n) + np.arange(span) * n
+                      + rows[:, None, None])
+                if int(cols[-1]) - int(cols[0]) + 1 == len(cols):  # increasing: contiguous
                     cols = slice(int(cols[0]), int(cols[-1]) + 1)
                 self._blocks.append((cols, t0, span, at.ravel()))
 
@@ -479,6 +494,10 @@ class Predictor:
         for robots, params, cols in self._unstack:
             S[:, robots, :, params] = Z[e0:, robots, :, 1 + cols]
         return Z[:, :, :, 0], S, Kt
+
+
+#: The band of :class:`Predictor` at zero gains, by ``(kd, H, A_d)`` (read-only; at most 65 kept).
+_ZERO_GAIN_BANDS = {}
 
 
 def _tb_solve(ab, b, trans="N", overwrite=False):
