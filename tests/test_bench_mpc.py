@@ -112,3 +112,21 @@ def test_sqp_hessian_quick_keeps_the_slowest_ticks_and_compares_the_models_on_th
             assert np.isfinite(r[key]["J"]) and r[key]["viol"] >= 0.0
         assert r["sqp_long"]["nit"] >= r["sqp"]["nit"]
     assert "the SQP's slowest ticks" in capsys.readouterr().out
+
+
+def test_slow_ticks_quick_times_each_tick_once_per_loop_and_rejects_bad_ticks(capsys):
+    """``benchmarks.slow_ticks --quick``: ticks 3 and 5 of two closed loops of the paper scenario, each timed once
+    per loop (positive times; the loops give the same QP steps, the budget being deterministic), printed with their
+    minimum and median; bad ``--ticks`` are a one-line error."""
+    from benchmarks import slow_ticks
+
+    rows = slow_ticks.main(["--quick"])
+    assert sorted(rows) == [3, 5]
+    for ts, nit in rows.values():
+        assert len(ts) == 2 and min(ts) > 0.0 and nit >= 1
+    out = capsys.readouterr().out
+    assert "tick     3: min" in out and "2 closed loops" in out
+    with pytest.raises(SystemExit, match="--ticks: expected comma-separated integers"):
+        slow_ticks.main(["--ticks", "3,x"])
+    with pytest.raises(SystemExit, match="expected ticks >= 0"):
+        slow_ticks.main(["--ticks", "-1"])
