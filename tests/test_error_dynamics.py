@@ -104,9 +104,11 @@ def test_eq13_rhs_matches_kron_form():
 @example(-10.0, 0.01, 0.03)  # tau an exact multiple of delta
 @example(-10.0, 0.01, 0.025)  # the paper's buffer bound with delta = 10 ms
 @example(-10.0, 0.01, 0.0)
+@example(-1.0, 0.03125, 1e-12)  # a buffer bound below the grid tolerance: eps snaps to 0 (hypothesis)
 def test_remark1_zoh_coefficients_match_matrix_exponential(lam, delta, tau_ca_bar):
     model = zoh_discretize(lam, delta, tau_ca_bar, n_robots=1)
-    assert 0 <= model.eps < delta and abs(model.m * delta + model.eps - tau_ca_bar) < 1e-12
+    # m delta + eps is tau_ca_bar up to zoh_discretize's grid tolerance (_GRID_RTOL delta: a remainder below it is 0)
+    assert 0 <= model.eps < delta and abs(model.m * delta + model.eps - tau_ca_bar) <= 1e-9 * delta + 1e-15
     # Van Loan / augmented-matrix oracle: [[lam, 1], [0, 0]] exponentials give int e^{lam s} ds
     def integral(a, b):
         M = expm(np.array([[lam, 1.0], [0.0, 0.0]]) * (b - a))
