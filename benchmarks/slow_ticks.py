@@ -28,17 +28,19 @@ TICKS = (300, 301, 1052, 1077)
 
 
 def tick_times(ticks, repeats, solver="sqp"):
-    """Per tick ``(step times [ms] over the repeats, QP steps of the last run)``: ``repeats`` closed loops of the
-    paper scenario with the corrected MPC and ``solver``, each to ``max(ticks)``."""
+    """Per tick ``(step times [ms], QP steps)``, one of each per closed loop: ``repeats`` loops of the paper scenario
+    with the corrected MPC and ``solver``, each to ``max(ticks)`` (the budget is deterministic: the QP steps agree)."""
     sc = load_scenario(PAPER)
     times = {t: [] for t in ticks}
-    nit = {}
+    nit = {t: [] for t in ticks}
     for _ in range(repeats):
         ctrl = MPCController.from_scenario(sc, "corrected", solver=solver)
         res = run_scenario(sc, ctrl, seed=1, duration=(max(ticks) + 1) * sc.controller.delta + 1e-9)
-        for t in ticks:
+        if len(res.solve_time) <= max(ticks):
+            raise SystemExit(f"the run ended at tick {len(res.solve_time) - 1}, before tick {max(ticks)}")
+        for t in ticks:  # SimResult records one entry per tick from tick 0
             times[t].append(float(res.solve_time[t]) * 1e3)
-            nit[t] = res.info[t].get("nit", 0) if t < len(res.info) else 0
+            nit[t].append(int(res.info[t].get("nit", 0)))
     return {t: (times[t], nit[t]) for t in ticks}
 
 
@@ -50,7 +52,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="ticks 3 and 5, 2 loops (smoke test)")
     args = ap.parse_args(argv)
     try:
-        ticks = (3, 5) if args.quick else tuple(int(t) for t in args.ticks.split(","))
+        ticks = (3, 5) if args.quick else tuple(sorted({int(t) for t in args.ticks.split(",")}))
     except ValueError:
         raise SystemExit(f"--ticks: expected comma-separated integers, got {args.ticks!r}") from None
     if min(ticks) < 0 or args.repeats < 1:
@@ -61,7 +63,7 @@ def main(argv=None):
         rows = tick_times(ticks, repeats, args.solver)
     print(f"paper scenario, corrected MPC, {args.solver}, {repeats} closed loops, step time per tick [ms]")
     for t, (ts, nit) in rows.items():
-        print(f"  tick {t:5d}: min {min(ts):6.2f}  median {np.median(ts):6.2f}  QP steps {nit}")
+        print(f"  tick {t:5d}: min {min(ts):6.2f}  median {np.median(ts):6.2f}  QP steps {nit[-1]}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return rows
 

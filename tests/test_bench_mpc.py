@@ -123,7 +123,7 @@ def test_slow_ticks_quick_times_each_tick_once_per_loop_and_rejects_bad_ticks(ca
     rows = slow_ticks.main(["--quick"])
     assert sorted(rows) == [3, 5]
     for ts, nit in rows.values():
-        assert len(ts) == 2 and min(ts) > 0.0 and nit >= 1
+        assert len(ts) == 2 and min(ts) > 0.0 and nit[0] == nit[1] >= 1
     out = capsys.readouterr().out
     assert "tick     3: min" in out and "2 closed loops" in out
     with pytest.raises(SystemExit, match="--ticks: expected comma-separated integers"):

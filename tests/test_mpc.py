@@ -285,6 +285,17 @@ def test_predictor_refuses_an_empty_horizon():
             Predictor(model, 1, 0, np.zeros(0, int), [], method=method)
 
 
+def test_predictor_refuses_a_negative_block():
+    """A parameter's block below 0, or a tick's below -1 (the mark of zero gains), is a one-line error naming it."""
+    model = zoh_discretize(-10.0, 0.01, 0.025, 2)
+    for method in METHODS:
+        with pytest.raises(ParameterError, match=r"^params: expected blocks >= 0 .*got -1$"):
+            Predictor(model, 1, 4, np.zeros(4, int), [(-1, 0, 0)], method=method)
+        with pytest.raises(ParameterError, match=r"^block_of_tick: expected blocks >= -1 .*got -2$"):
+            Predictor(model, 1, 4, np.array([0, -2, 0, 0]), [(0, 0, 0)], method=method)
+        Predictor(model, 1, 4, np.array([0, -1, 0, -1]), [(0, 0, 0)], method=method)  # -1: ticks without gains
+
+
 # ----------------------------------------------------------------------------- Eqs. (21), (23)-(25): one problem
 
 

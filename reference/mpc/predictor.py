@@ -121,7 +121,7 @@ class Prediction:
     @property
     def U(self):
         """Inputs ``u[0..H-1] = K_{b(n)} E[n - m_meas]`` computed at ticks ``0..H-1`` (Eq. (8)), shape (H, N, 2)
-        [m/s], computed on the first read."""
+        [m/s], computed on the first read (from the errors ``E`` shares memory with: do not modify ``E`` before)."""
         if isinstance(self._U, tuple):
             Kt, Ed = self._U
             self._U = Kt @ Ed
@@ -237,6 +237,11 @@ class Predictor:
         self.params = np.asarray(params, int).reshape(-1, 3)
         self.P = len(self.params)
         self.p_block, self.p_row, self.p_col = self.params.T
+        low_p, low_t = int(self.p_block.min(initial=0)), int(self.bt.min(initial=-1))
+        if low_p < 0:
+            raise ParameterError(f"params: expected blocks >= 0 (-1 marks a tick without gains), got {low_p}")
+        if low_t < -1:
+            raise ParameterError(f"block_of_tick: expected blocks >= -1 (-1: zero gains), got {low_t}")
         self.nb = int(max(self.bt.max(initial=-1), self.p_block.max(initial=-1))) + 1  # blocks with a tick or a parameter
         # mask[n, p] = 1 if the input at tick n uses parameter p
         self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
@@ -318,14 +323,15 @@ class Predictor:
         self.kd = (m + mm + 3) * n - 1
         key = (self.kd, H, model.Ad.tobytes())
         ab = _ZERO_GAIN_BANDS.get(key)
-        if ab is None:  # the band at zero gains, shared by the predictors of one loop (never written: copied per run)
-            if len(_ZERO_GAIN_BANDS) > 64:
-                _ZERO_GAIN_BANDS.clear()
+        if ab is None:  # the band at zero gains, shared by the predictors of one structure (never written: copied)
             ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
             ab[0] = 1.0
             ab[n, : max(H - 1, 0) * n] = -np.broadcast_to(model.Ad, (max(H - 1, 0), n)).ravel()
             ab.flags.writeable = False
-            _ZERO_GAIN_BANDS[key] = ab
+            if ab.nbytes <= _BAND_CACHE_BYTES:
+                if len(_ZERO_GAIN_BANDS) > 64:
+                    _ZERO_GAIN_BANDS.clear()
+                _ZERO_GAIN_BANDS[key] = ab
         self._ab = ab
         # E[t'] (t' >= 1) enters the row of tick t' + 1 + m + mm through the input of tick t' + mm (G_0),
         # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1): entry -G_i theta_p of
@@ -496,8 +502,10 @@ class Predictor:
         return Z[:, :, :, 0], S, Kt
 
 
-#: The band of :class:`Predictor` at zero gains, by ``(kd, H, A_d)`` (read-only; at most 65 kept).
+#: The band of :class:`Predictor` at zero gains, by ``(kd, H, A_d)``, for the whole process (read-only; at most 65
+#: kept, each of at most _BAND_CACHE_BYTES: the paper scenario's is 69 kB, a banded twin's at N = 50 about 14 MB).
 _ZERO_GAIN_BANDS = {}
+_BAND_CACHE_BYTES = 1 << 20
 
 
 def _tb_solve(ab, b, trans="N", overwrite=False):
