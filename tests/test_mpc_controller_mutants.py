@@ -863,3 +863,25 @@ def test_the_prediction_of_a_point_is_the_recursion_without_its_sensitivities():
     assert prob.prediction(x) is pred and pred.U.shape == (prob.pred.H, 2, 2)
     prob.evaluate(x)  # with the sensitivities
     assert prob.prediction(x)._S is not None
+
+
+@pytest.mark.parametrize("block, H_s", [(0.03, 0.1), (0.05, 0.2), (1e9, 0.1)])
+def test_gain_blocks_are_aligned_to_absolute_time_with_absolute_labels(block, H_s):
+    """``_blocks(k)`` (Remark 1; Eq. (A.5)): the block of each future tick, relative to the first, and the absolute
+    label of each block in order -- ``("abs", b)`` for b = (k + n) // B over the horizon's ticks, one label per block
+    that a tick uses, none more; one block ``("all", 0)`` for ``block >= 1e8``.  The labels are the keys the shifted
+    plan is read by, so a tick later the same absolute block keeps its gains."""
+    ctrl = MPCController(resolve_settings(horizon=H_s, block=block), 1.0, 0.9, 0.75)
+    ctrl.reset(_context(_scenario()))
+    H = ctrl.H
+    for k in (0, 1, 2, 3, 4, 5, 7, 29, 30, 31, 100):
+        bt, labels = ctrl._blocks(k)
+        assert bt.dtype.kind == "i" and bt.shape == (H,)
+        if block >= 1e8:
+            assert bt.tolist() == [0] * H and labels == [("all", 0)]
+            continue
+        B = ctrl.block_ticks
+        absb = [(k + n) // B for n in range(H)]
+        assert bt.tolist() == [b - absb[0] for b in absb]
+        assert labels == [("abs", b) for b in range(absb[0], absb[-1] + 1)]
+        assert len(labels) == bt.max() + 1  # every label is used by a tick

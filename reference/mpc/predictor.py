@@ -321,17 +321,10 @@ class Predictor:
         n, m, mm, H, model = self.n, self.m, self.mm, self.H, self.model
         # band storage of the system matrix (LAPACK, lower): ab[k, c] = A[c + k, c]
         self.kd = (m + mm + 3) * n - 1
-        key = (self.kd, H, model.Ad.tobytes())
-        ab = _ZERO_GAIN_BANDS.get(key)
-        if ab is None:  # the band at zero gains, shared by the predictors of one structure (never written: copied)
-            ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
-            ab[0] = 1.0
-            ab[n, : max(H - 1, 0) * n] = -np.broadcast_to(model.Ad, (max(H - 1, 0), n)).ravel()
-            ab.flags.writeable = False
-            if ab.nbytes <= _BAND_CACHE_BYTES:
-                if len(_ZERO_GAIN_BANDS) > 64:
-                    _ZERO_GAIN_BANDS.clear()
-                _ZERO_GAIN_BANDS[key] = ab
+        ab = np.zeros((self.kd + 1, H * n), order="F")  # Fortran order: LAPACK takes it (and slices) uncopied
+        ab[0] = 1.0
+        ab[n, : max(H - 1, 0) * n] = -np.broadcast_to(model.Ad, (max(H - 1, 0), n)).ravel()
+        ab.flags.writeable = False  # the band at zero gains: each prediction writes its gains into a copy
         self._ab = ab
         # E[t'] (t' >= 1) enters the row of tick t' + 1 + m + mm through the input of tick t' + mm (G_0),
         # and the row of tick t' + 2 + m + mm through the same input one tick later (G_1): entry -G_i theta_p of
@@ -500,12 +493,6 @@ class Predictor:
         for robots, params, cols in self._unstack:
             S[:, robots, :, params] = Z[e0:, robots, :, 1 + cols]
         return Z[:, :, :, 0], S, Kt
-
-
-#: The band of :class:`Predictor` at zero gains, by ``(kd, H, A_d)``, for the whole process (read-only; at most 65
-#: kept, each of at most _BAND_CACHE_BYTES: the paper scenario's is 69 kB, a banded twin's at N = 50 about 14 MB).
-_ZERO_GAIN_BANDS = {}
-_BAND_CACHE_BYTES = 1 << 20
 
 
 def _tb_solve(ab, b, trans="N", overwrite=False):
