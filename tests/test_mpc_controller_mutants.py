@@ -664,6 +664,17 @@ def test_an_equally_cheap_feasible_point_does_not_replace_the_one_kept():
     np.testing.assert_array_equal(best.x, [0.0, 0.5])
 
 
+def test_desired_window_answers_its_first_call_for_one_tick():
+    """A fresh ``DesiredWindow`` holds no tick: asked first for tick 0 alone (or any one tick), it plans, and answers
+    the planner's position, not an empty window's."""
+    sc = _scenario()
+    for tick in (0, 1, 7):
+        ctrl = MPCController(resolve_settings(horizon=0.01), 1.0, 0.9, 0.75)
+        ctrl.reset(_context(sc))
+        planner = ctrl.ctx.planner
+        np.testing.assert_array_equal(ctrl._desired(np.array([tick])), planner.desired_series([tick * ctrl.delta])[0])
+
+
 def test_desired_positions_are_not_recomputed_for_the_window_already_held():
     """``_desired`` asked again for the ticks it holds, from the first of them on, calls no planner (Section 2)."""
     sc = _scenario()
