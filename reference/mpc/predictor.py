@@ -237,11 +237,10 @@ class Predictor:
         self.params = np.asarray(params, int).reshape(-1, 3)
         self.P = len(self.params)
         self.p_block, self.p_row, self.p_col = self.params.T
-        low_p, low_t = int(self.p_block.min(initial=0)), int(self.bt.min(initial=-1))
-        if low_p < 0:
-            raise ParameterError(f"params: expected blocks >= 0 (-1 marks a tick without gains), got {low_p}")
-        if low_t < -1:
-            raise ParameterError(f"block_of_tick: expected blocks >= -1 (-1: zero gains), got {low_t}")
+        lows = (("params", int(self.p_block.min(initial=0)), 0), ("block_of_tick", int(self.bt.min(initial=-1)), -1))
+        for name, low, floor in lows:
+            if low < floor:
+                raise ParameterError(f"{name}: expected blocks >= {floor} (-1 marks a tick without gains), got {low}")
         self.nb = int(max(self.bt.max(initial=-1), self.p_block.max(initial=-1))) + 1  # blocks with a tick or a parameter
         # mask[n, p] = 1 if the input at tick n uses parameter p
         self.mask = (self.bt[:, None] == self.p_block[None, :]).astype(float) if self.P else np.zeros((H, 0))
@@ -333,22 +332,19 @@ class Predictor:
         at, coef, par = [], [], []
         for lag, G in ((1, model.G0), (2, model.G1)):
             use = (self._kt_tick >= 1 + mm) & (self._kt_tick <= H - m - lag)  # input ticks 1 + mm..H - m - lag
-            p = self._kt_p[use]
-            tp = self._kt_tick[use] - mm  # the error's tick t'
+            p, tp = self._kt_p[use], self._kt_tick[use] - mm  # the parameters, the errors' tick t'
             k = (lag + m + mm) * n + self.p_row[p] - self.p_col[p]
             at.append(k + ((tp - 1) * n + self.p_col[p]) * (self.kd + 1))
             coef.append(-G[self.p_row[p]])
             par.append(p)
         self._band_at, self._band_coef, self._band_p = np.concatenate(at), np.concatenate(coef), np.concatenate(par)
         # the direct terms in (parameter, coordinate, tick) order, whose inner loops run over the ticks
-        self._g0c = model.G0[self.p_row][:, None, None]
-        self._g1c = model.G1[self.p_row][:, None, None]
+        self._g0c, self._g1c = model.G0[self.p_row][:, None, None], model.G1[self.p_row][:, None, None]
         self._maskT = np.ascontiguousarray(self.mask.T)[:, None, :]  # (P, 1, H)
-        # per block whose inputs act within the horizon: its columns (a slice when the block's parameters are
-        # contiguous, as MPCController orders them), the index t0 of its first unknown tick (rows t0 n.., the errors
-        # of ticks t0 + 1..), the span of ticks its direct terms reach (its inputs' ticks plus m and m + 1), and
-        # their positions in the column-major right-hand side of its solve (column 2 c + k: its c-th parameter's
-        # coordinate k)
+        # per block whose inputs act within the horizon: its columns (a slice when contiguous, as MPCController orders
+        # them), the index t0 of its first unknown tick (rows t0 n.., the errors of ticks t0 + 1..), the span of ticks
+        # its direct terms reach (its inputs' ticks plus m and m + 1), and their positions in the column-major
+        # right-hand side of its solve (column 2 c + k: its c-th parameter's coordinate k)
         self._blocks = []
         by_tick = np.argsort(self.bt, kind="stable")  # each block's first and last tick
         ends = np.flatnonzero(np.diff(self.bt[by_tick])) + 1
