@@ -130,3 +130,41 @@ def test_slow_ticks_quick_times_each_tick_once_per_loop_and_rejects_bad_ticks(ca
         slow_ticks.main(["--ticks", "3,x"])
     with pytest.raises(SystemExit, match="expected ticks >= 0"):
         slow_ticks.main(["--ticks", "-1"])
+
+
+def test_lockstep_loops_quick_runs_both_solvers_in_turns_and_reports_their_ratios(capsys):
+    """``benchmarks.lockstep_loops --quick``: one 1-s lockstep run of each solver, both loops to the end (a loop that
+    fails is reported, never left waiting), positive per-tick times, and the two kinds of ratio printed; a bad
+    ``--runs`` is a one-line error."""
+    from benchmarks import lockstep_loops
+
+    out = lockstep_loops.main(["--quick"])
+    (run,) = out["runs"]
+    assert sorted(run) == ["slsqp", "sqp"]
+    for d in run.values():
+        assert d["median_ms"] > 0.0 and d["max_ms"] >= d["p95_ms"] >= d["median_ms"]
+    text = capsys.readouterr().out
+    assert "loops in lockstep" in text and "median of the runs' ratios" in text
+    with pytest.raises(SystemExit, match="--runs: expected at least 1, got 0"):
+        lockstep_loops.main(["--runs", "0"])
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the aborted run's empty statistics
+def test_lockstep_run_reports_a_failing_loop_instead_of_waiting(monkeypatch):
+    """A controller that raises in one loop ends that loop; the other runs to its end (no wait for a finished loop)
+    and the error names the failing solver."""
+    from benchmarks import lockstep_loops
+    from reference.scenario import load_scenario
+
+    make = lockstep_loops.make_controller
+
+    def broken(scenario, solver, **kw):
+        ctrl = make(scenario, solver, **kw)
+        if solver == "sqp":
+            ctrl.step = lambda obs: (_ for _ in ()).throw(ValueError("boom"))
+        return ctrl
+
+    monkeypatch.setattr(lockstep_loops, "make_controller", broken)
+    with pytest.raises(RuntimeError, match=r"^sqp: ") as info:  # the simulator aborts the run; its stats fail
+        lockstep_loops.lockstep_run(load_scenario(lockstep_loops.PAPER), duration=0.05)
+    assert "slsqp" not in str(info.value)  # the other loop ran to its end
