@@ -74,15 +74,16 @@ class DesiredWindow:
         lo, hi = int(ticks.min()), int(ticks.max())
         det = self.planner.detected
         inside = lo >= self.lo and hi < self.lo + len(self.qd)
+        changed = not inside or not np.array_equal(det, self.detected)
         if not inside:
             window = np.arange(lo - DESIRED_BEHIND, hi + 1 + DESIRED_AHEAD)
             self.qd, _ = self.planner.desired_series(window * self.delta)
             self.lo = lo - DESIRED_BEHIND
-        elif not np.array_equal(det, self.detected):
+        elif changed:
             robots = np.flatnonzero((det != self.detected).any(axis=1))  # their paths are bent anew
             window = self.lo + np.arange(len(self.qd))
             self.qd[:, robots] = self.planner.desired_series(window * self.delta, robots=robots)[0]
-        if not inside or not np.array_equal(det, self.detected):
+        if changed:
             self.detected = det.copy()
             known, mask = held_obstacles(self.planner)
             self.gamma = gamma_per_sample(self.qd, known, self.rc1, self.rc2, mask=mask)

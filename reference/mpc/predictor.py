@@ -348,8 +348,8 @@ class Predictor:
         self._blocks = []
         by_tick = np.argsort(self.bt, kind="stable")  # each block's first and last tick
         ends = np.flatnonzero(np.diff(self.bt[by_tick])) + 1
-        used = self.bt[by_tick[np.concatenate([[0], ends])]]
-        first, last = by_tick[np.concatenate([[0], ends])], by_tick[np.concatenate([ends, [H]]) - 1]
+        first = by_tick[np.concatenate([[0], ends])]
+        used, last = self.bt[first], by_tick[np.concatenate([ends, [H]]) - 1]
         by_block = np.argsort(self.p_block, kind="stable")  # the parameters of each block, in their order
         blocks, starts = np.unique(self.p_block[by_block], return_index=True)
         for b, lo, hi in zip(blocks.tolist(), starts.tolist(), starts[1:].tolist() + [self.P]):

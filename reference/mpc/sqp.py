@@ -13,9 +13,8 @@ so the forward sensitivities ``S_n = dE[n] / d theta`` of the predictor (Eq. (22
 the exact Hessian less ``sum_n 2 w_n E[n]^T d^2 E[n]`` (small where the errors are small against their
 sensitivities; at the slow ticks of ``paper_notes.md`` D12 it is not, and the rows' curvature cancels it), block
 diagonal in the groups of robots the gains couple (Eq. (14), :func:`coupling_blocks`). Each iteration solves, with
-``B`` (of the
-cost scaled to one at the warm start) damped by ``sqp_reg`` times its largest diagonal entry, or times 1 where
-that entry is smaller (Levenberg-Marquardt), the QP
+``B`` (of the cost scaled to one at the warm start) damped by ``sqp_reg`` times its largest diagonal entry, or
+times 1 where that entry is smaller (Levenberg-Marquardt), the QP
 
 .. math::
     \\min_d \\; \\tfrac12 d^T B d + \\nabla J^T d
