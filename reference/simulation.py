@@ -12,6 +12,9 @@ controller tick (every ``delta`` seconds, at ``t_n = n delta``) does, in this or
    reaches the controller after ``tau_ac``.
 3. **Central controller** (Eqs. (8), (21)-(25)): from the newest sample of each robot (its age is known from
    the time stamp) it computes ``u_c,i`` and the gains in force (:class:`reference.interfaces.Controller`).
+   Python's cyclic garbage collector is paused during this step (:func:`_controller_step`): the collections its
+   allocations trigger run in the plant's part of the tick, as a real-time loop would schedule them, not inside
+   the controller's time (``paper_notes.md`` D14).
 4. **Downlink** (Fig. 2): ``u_c,i`` is sent back; the robot's buffer applies it exactly when its age reaches
    ``tau_ca_bar`` (late packets are never applied).
 5. **Plant** (Eqs. (1)-(4), (7)-(8)): until the next tick, in steps of at most 1 ms (split at every packet
@@ -22,6 +25,7 @@ controller tick (every ``delta`` seconds, at ``t_n = n delta``) does, in this or
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -400,6 +404,25 @@ def _duration(value):
     return d
 
 
+def _controller_step(controller, obs):
+    """``controller.step(obs)`` with the cyclic garbage collector paused, then restored as it was.
+
+    A collection is triggered by the count of allocations, wherever they are; most are the controller's, so
+    without the pause almost every collection ran inside a step: a generation-1 collection took 1-2 ms there, a
+    generation-2 one 50 ms (20 ms ticks of the paper's MPC; ``paper_notes.md`` D14).  Paused, the collection a
+    step makes due runs at the first allocation after it (the downlink or the plant), and ``solve_time`` is the
+    controller's own.  Reference counting still frees everything that is not in a cycle.
+    """
+    paused = gc.isenabled()
+    if paused:
+        gc.disable()
+    try:
+        return controller.step(obs)
+    finally:
+        if paused:
+            gc.enable()
+
+
 def _simulate(scenario, controller, world, *, duration, progress):
     wall0 = time.perf_counter()
     ctrl = scenario.controller
@@ -419,7 +442,7 @@ def _simulate(scenario, controller, world, *, duration, progress):
         try:
             q = kinematics.offset_point(world.plant.poses, d)
             obs = _observe(world, t, q, k, slack, events)
-            out = controller.step(obs)  # 3. central controller (Eq. (8))
+            out = _controller_step(controller, obs)  # 3. central controller (Eq. (8))
             u_c, on_eq11 = _send(world.network, t, out, n)  # 4. downlink (Fig. 2)
             bounds, uc_s = _applied_inputs(world.network, t, delta, n_sub, slack, n)
             _plant_interval(world, law, d, t, bounds, uc_s, rec, out, u_c, on_eq11)

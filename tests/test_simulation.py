@@ -32,6 +32,7 @@ exactly ``h u``, Eq. (4)), isolating the loop's timing.
 
 from __future__ import annotations
 
+import gc
 import math
 
 import numpy as np
@@ -522,3 +523,34 @@ def test_a_run_that_stops_midway_keeps_its_results(kind):
     np.testing.assert_array_equal(part.q_fine, full.q_fine[: N * n_sub])
     m = part.metrics()
     assert m["ticks"] == N and m["aborted"] == part.aborted
+
+
+class GCSpyController(FixedController):
+    """Fixed gains (Eq. (8)) that log whether the cyclic garbage collector was enabled during each step."""
+
+    def reset(self, context):
+        super().reset(context)
+        self.gc_during = []
+
+    def step(self, obs):
+        self.gc_during.append(gc.isenabled())
+        return super().step(obs)
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_the_controller_steps_with_the_garbage_collector_paused_and_restored(enabled):
+    """The collector is off inside every ``controller.step`` (its collections run outside the controller's time)
+    and as the caller left it after the run -- also after a step that raised (paper_notes.md D14)."""
+    sc = obstacle_scenario()
+    was = gc.isenabled()
+    try:
+        (gc.enable if enabled else gc.disable)()
+        spy = GCSpyController(sc.fixed_alpha, sc.fixed_k)
+        res = run_scenario(sc, spy, duration=5 * DELTA)
+        assert len(spy.gc_during) == 5 and not any(spy.gc_during)
+        assert gc.isenabled() is enabled
+        part = run_scenario(sc, FailingController(sc.fixed_alpha, sc.fixed_k, 2, RuntimeError("boom")))
+        assert part.aborted is not None and gc.isenabled() is enabled
+        assert res.aborted is None
+    finally:
+        (gc.enable if was else gc.disable)()
