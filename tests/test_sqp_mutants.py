@@ -604,27 +604,6 @@ def test_with_no_row_selected_a_small_step_as_predicted_ends_the_solve():
     assert np.abs(x - x0).max() == pytest.approx(0.01, rel=1e-12) and np.all(np.abs(x) < np.abs(x0))
 
 
-@pytest.mark.parametrize("gain, stops", [(2.9e-3, True), (0.0, True), (3.1e-3, False), (-1e-3, False)])
-def test_a_feasible_step_that_lowered_the_cost_by_at_most_sqp_tol_ends_the_solve(monkeypatch, gain, stops):
-    """The first step from ``K = 0`` is taken and lands inside the full set; its actual decrease of the scaled cost
-    is injected as ``gain`` of the cost before it (``sqp_tol = 3e-3``): at most ``sqp_tol`` and not negative, the
-    cost has stalled and the solve ends there after one QP; above it, or a step that raised the cost, the
-    iteration goes on (paper_notes.md D14)."""
-    real = sqp._trial
-
-    def injected(run, x, d, J, viol, predicted):
-        ratio, xt, _, ct = real(run, x, d, J, viol, predicted)
-        return ratio, xt, J * (1.0 - gain), ct
-
-    monkeypatch.setattr(sqp, "_trial", injected)
-    prob = _problem(0)
-    status, x, best, info = _run(prob, np.zeros(prob.pred.P), _settings(sqp_tol=3e-3))
-    assert status is None
-    assert (info["nit"] == 1 and info["n_eval_sqp"] == 2) is stops
-    if stops:
-        assert prob.violation(x) <= _settings().feas_tol and best.x is not None
-
-
 def test_a_solve_started_at_a_kkt_point_takes_one_qp_and_evaluates_no_trial_point():
     """From the answer of a tight solve (step 1e-10) the first QP's step is below ``sqp_tol``, the rows hold,
     and the step is inside the trust region: the KKT test stops at once, with the start as the answer."""

@@ -110,8 +110,7 @@ class MPCSettings:
         QPs per SQP solve, rejected steps included (the deterministic per-tick budget, with ``max_evals``).
     sqp_tol : float
         KKT test: the SQP stops when its QP step in the scaled gains, or the step's predicted decrease of the
-        cost relative to the warm start's, is at most this and the selected rows hold; and after a step into the
-        full set whose actual decrease of the cost is at most this fraction of it (the cost stalled).
+        cost relative to the warm start's, is at most this and the selected rows hold.
     sqp_radius : float
         Initial half-width of the SQP's box trust region in the scaled gains ``theta / 10`` (1 = 10 1/s per entry).
     sqp_reg : float
@@ -155,7 +154,7 @@ class MPCSettings:
     sqp_qp: str = option("daqp", choices=("daqp", "piqp"),
                          doc="QP solver of the SQP (its Python package must be installed)")
     sqp_maxiter: int = option(10, doc="QPs per SQP solve (rejected steps included)", lo=1)
-    sqp_tol: float = option(3e-3, doc="SQP stops when its QP step, predicted or actual relative decrease is at most this",
+    sqp_tol: float = option(3e-3, doc="SQP stops when its QP step or predicted relative decrease is at most this",
                             lo=0.0)
     sqp_radius: float = option(0.5, doc="initial trust-region radius of the SQP in the scaled gains (gain / 10)",
                                unit="", lo=0.0, lo_open=True)

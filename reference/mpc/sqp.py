@@ -34,9 +34,7 @@ along it and a row held at its linearized bound ended off it; D12); the radius f
 The iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below
 ``sqp_tol``, the rows holding); where the rows hold to ``feas_tol`` but their linearization is inconsistent and the
 elastic step raises the cost; right after a feasible step that was small and as predicted, or that ended inside
-the trust region with the model's error along it at most ``sqp_tol`` of the cost; after a step into the full set
-that lowered the cost by at most ``sqp_tol`` of it (the cost stalled: SLSQP's own test on the change of its cost,
-``ftol``; ``paper_notes.md`` D14); or after ``sqp_maxiter`` QPs.
+the trust region with the model's error along it at most ``sqp_tol`` of the cost; or after ``sqp_maxiter`` QPs.
 Every accepted iterate is re-checked on the full constraint set (the selection is valid near the warm start
 only) and the selection extended where a left-out row is the most violated one (a step that left the full set
 that way from an iterate found inside it is withdrawn, and the QP solved again there with the rows); the best
@@ -322,11 +320,10 @@ def _solve_selected(run, x, info):
             J, c = run.value(x)
             model = None
             continue
-        gain = J - Jt  # the step's actual decrease of the scaled cost
         x, J, c, model, run.active = xt, Jt, ct, None, act
         run.x = x
         x_feasible = v <= st.feas_tol
-        if x_feasible and (done or 0.0 <= gain <= st.sqp_tol * (J + gain)):
+        if done and x_feasible:
             return x, True
         if extended:
             _reselect(run)
