@@ -168,3 +168,33 @@ def test_lockstep_run_reports_a_failing_loop_instead_of_waiting(monkeypatch):
     with pytest.raises(RuntimeError, match=r"^sqp: ") as info:  # the simulator aborts the run; its stats fail
         lockstep_loops.lockstep_run(load_scenario(lockstep_loops.PAPER), duration=0.05)
     assert "slsqp" not in str(info.value)  # the other loop ran to its end
+
+
+def test_gc_pauses_counts_no_collection_inside_a_paused_step_and_some_inside_an_unpaused_one(capsys):
+    """``benchmarks.gc_pauses``: with a generation-0 threshold of 50 allocations (collections due in every tick),
+    no collection starts inside a step of the simulator's loop (the collector is paused there), and some start
+    inside the steps of the loop without the pause; the two runs' trajectories are the same (D14).  ``--quick``
+    prints both modes; bad ``--solvers`` / ``--runs`` are one-line errors."""
+    import gc
+
+    from benchmarks import gc_pauses
+    from reference.scenario import load_scenario
+
+    sc = load_scenario(gc_pauses.PAPER)
+    old = gc.get_threshold()
+    try:
+        gc.set_threshold(50, 10**6, 10**6)
+        paused = gc_pauses.one_run(sc, "sqp", "paused", duration=0.2)
+        unpaused = gc_pauses.one_run(sc, "sqp", "unpaused", duration=0.2)
+    finally:
+        gc.set_threshold(*old)
+    assert sum(paused["inside"]) == 0 and paused["collections"][0] > 0
+    assert unpaused["inside"][0] > 0 and unpaused["longest_inside_ms"] > 0.0
+    assert paused["min_pair"] == unpaused["min_pair"]
+    out = gc_pauses.main(["--quick"])
+    assert sorted(out) == [("sqp", "paused"), ("sqp", "unpaused")]
+    assert "medians of the runs" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--solvers: expected"):
+        gc_pauses.main(["--solvers", "ipopt"])
+    with pytest.raises(SystemExit, match="--runs: expected at least 1, got 0"):
+        gc_pauses.main(["--runs", "0"])
