@@ -198,3 +198,24 @@ def test_gc_pauses_counts_no_collection_inside_a_paused_step_and_some_inside_an_
         gc_pauses.main(["--solvers", "ipopt"])
     with pytest.raises(SystemExit, match="--runs: expected at least 1, got 0"):
         gc_pauses.main(["--runs", "0"])
+
+
+def test_tick_parts_quick_replays_each_captured_tick_with_the_same_iterations_and_restores_the_code(capsys):
+    """``benchmarks.tick_parts --quick``: ticks 3 and 5 of the paper scenario captured and replayed twice each;
+    the parts nest inside the step (the solver's inside it, positive), the replays' QP steps are those of the
+    loop, the timed methods are the real ones again afterwards; bad ``--ticks`` are a one-line error."""
+    from benchmarks import tick_parts
+
+    before = [owner.__dict__[name] for _, owner, name in tick_parts.PARTS]
+    rows = tick_parts.main(["--quick"])
+    assert [owner.__dict__[name] for _, owner, name in tick_parts.PARTS] == before
+    assert sorted(rows) == [3, 5]
+    for parts, counts, info in rows.values():
+        assert parts["step"] >= parts["solver"] + parts["reconstruct"] > 0.0
+        assert parts["solver"] >= parts["model"] + parts["qp"] > 0.0
+        assert counts["step"] == counts["solver"] == 1 and counts["qp"] >= info["nit"] >= 1
+    assert "tick     3: step" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--ticks: expected comma-separated integers"):
+        tick_parts.main(["--ticks", "3,x"])
+    with pytest.raises(SystemExit, match="expected ticks >= 0"):
+        tick_parts.main(["--ticks", "-2"])
