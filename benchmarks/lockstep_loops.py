@@ -5,7 +5,8 @@
 ``python -m benchmarks.sqp_compare --parts loops`` interleaves whole runs of 4-6 s; on a shared host whose speed
 drifts within seconds, a drift during one solver's runs moves the ratios by tens of percent. Here the two loops run
 in two threads that take turns at every tick: each runs its controller's step and its plant up to its next step,
-then hands over, so only one of them runs at a time and both see the host of the same second. The per-tick time is
+then hands over (the turn is taken before the simulator's pause of the garbage collector around the step, so the
+collector is paused during the running loop's step only), so only one of them runs at a time and both see the host of the same second. The per-tick time is
 the controller's whole ``step`` (``SimResult.solve_time``), as in ``sqp_compare``; the ratios are those of the
 medians over the runs of each statistic, and, less sensitive still, the median over the runs of each run's ratio.
 One BLAS thread (``threadpoolctl``). ``paper_notes.md`` D13 quotes it.
@@ -19,6 +20,7 @@ import threading
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from reference import simulation
 from reference.assemble import run_scenario
 from reference.scenario import load_scenario
 
@@ -45,17 +47,16 @@ def lockstep_run(scenario, duration=None, solvers=SOLVERS):
 
     def loop(i, solver):
         ctrl = make_controller(scenario, solver)
-        step, started = ctrl.step, [False]
+        started = [False]
 
-        def stepped(obs):
+        def wait_turn():
             with turn:
                 if started[0]:
                     hand_over(i)
                 started[0] = True
                 turn.wait_for(lambda: state["next"] == i)
-            return step(obs)
 
-        ctrl.step = stepped
+        waits[id(ctrl)] = wait_turn
         try:
             with turn:
                 turn.wait_for(lambda: state["next"] == i)  # the set-up in turn too
@@ -67,11 +68,25 @@ def lockstep_run(scenario, duration=None, solvers=SOLVERS):
                 state["done"].add(i)
                 hand_over(i)
 
-    threads = [threading.Thread(target=loop, args=(i, s), daemon=True) for i, s in enumerate(solvers)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    # the turn is taken before the simulator's controller call, outside its pause of the garbage collector
+    # (reference.simulation._controller_step): a loop waiting for its turn is not inside a step
+    waits, real = {}, simulation._controller_step
+
+    def in_turn(controller, obs):
+        wait = waits.get(id(controller))
+        if wait is not None:
+            wait()
+        return real(controller, obs)
+
+    simulation._controller_step = in_turn
+    try:
+        threads = [threading.Thread(target=loop, args=(i, s), daemon=True) for i, s in enumerate(solvers)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        simulation._controller_step = real
     if errors:
         raise RuntimeError("; ".join(errors))
     return results

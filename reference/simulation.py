@@ -28,6 +28,7 @@ from __future__ import annotations
 import gc
 import math
 import sys
+import threading
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -404,23 +405,38 @@ def _duration(value):
     return d
 
 
+# The pause of the cyclic garbage collector during controller steps (:func:`_controller_step`): how many steps are
+# inside it (several where loops run in threads) and whether the collector was enabled when the first began.
+_GC_LOCK = threading.Lock()
+_gc_pause = {"depth": 0, "enabled": False}
+
+
 def _controller_step(controller, obs):
     """``controller.step(obs)`` with the cyclic garbage collector paused, then restored as it was.
 
     A collection is triggered by the count of allocations, wherever they are; most are the controller's, so
-    without the pause almost every collection ran inside a step: a generation-1 collection took 1-2 ms there, a
-    generation-2 one 50 ms (20 ms ticks of the paper's MPC; ``paper_notes.md`` D14).  Paused, the collection a
+    without the pause every collection of the paper loop ran inside a step: generation 0 0.15-0.33 ms, generation
+    1 1.2-5.2 ms, and once a generation-2 collection of 50 ms (``paper_notes.md`` D14).  Paused, the collection a
     step makes due runs at the first allocation after it (the downlink or the plant), and ``solve_time`` is the
-    controller's own.  Reference counting still frees everything that is not in a cycle.
+    controller's own.  Reference counting still frees everything that is not in a cycle.  The pause is counted:
+    steps of loops in several threads that overlap keep it until the last of them returns, and the collector is
+    then left as it was before the first (off, if the caller had turned it off).
     """
-    paused = gc.isenabled()
-    if paused:
-        gc.disable()
+    entered = False
     try:
+        with _GC_LOCK:
+            if _gc_pause["depth"] == 0:
+                _gc_pause["enabled"] = gc.isenabled()
+                gc.disable()
+            _gc_pause["depth"] += 1
+            entered = True
         return controller.step(obs)
     finally:
-        if paused:
-            gc.enable()
+        if entered:
+            with _GC_LOCK:
+                _gc_pause["depth"] -= 1
+                if _gc_pause["depth"] == 0 and _gc_pause["enabled"]:
+                    gc.enable()
 
 
 def _simulate(scenario, controller, world, *, duration, progress):

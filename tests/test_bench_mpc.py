@@ -219,3 +219,34 @@ def test_tick_parts_quick_replays_each_captured_tick_with_the_same_iterations_an
         tick_parts.main(["--ticks", "3,x"])
     with pytest.raises(SystemExit, match="expected ticks >= 0"):
         tick_parts.main(["--ticks", "-2"])
+
+
+def test_lockstep_takes_the_turn_outside_the_collectors_pause_and_restores_the_simulator(monkeypatch):
+    """In lockstep each step runs alone inside the simulator's pause of the garbage collector (depth 1: the other
+    loop waits for its turn outside it), with the collector off; the simulator's controller call is the real one
+    again afterwards (paper_notes.md D14)."""
+    import gc
+
+    from benchmarks import lockstep_loops
+    from reference import simulation
+    from reference.scenario import load_scenario
+
+    make, real = lockstep_loops.make_controller, simulation._controller_step
+    seen = []
+
+    def spying(scenario, solver, **kw):
+        ctrl = make(scenario, solver, **kw)
+        step = ctrl.step
+
+        def spy(obs):
+            seen.append((solver, simulation._gc_pause["depth"], gc.isenabled()))
+            return step(obs)
+
+        ctrl.step = spy
+        return ctrl
+
+    monkeypatch.setattr(lockstep_loops, "make_controller", spying)
+    out = lockstep_loops.lockstep_run(load_scenario(lockstep_loops.PAPER), duration=0.05)
+    assert sorted(out) == ["slsqp", "sqp"] and simulation._controller_step is real
+    assert len(seen) == 10 and {s for s, _, _ in seen} == {"slsqp", "sqp"}
+    assert all(depth == 1 and not enabled for _, depth, enabled in seen)

@@ -554,3 +554,50 @@ def test_the_controller_steps_with_the_garbage_collector_paused_and_restored(ena
         assert res.aborted is None
     finally:
         (gc.enable if was else gc.disable)()
+
+
+@pytest.mark.parametrize("first_out", ["the first in", "the second in"])
+def test_overlapping_steps_of_two_threads_keep_the_collector_paused_until_the_last_returns(first_out):
+    """Two threads' steps overlap (the second begins while the first is inside); whichever returns first, the
+    collector stays off until the other returns too, and is on again after both (paper_notes.md D14)."""
+    import threading
+
+    from reference import simulation
+
+    inside = [threading.Event(), threading.Event()]
+    release = [threading.Event(), threading.Event()]
+    seen = []
+
+    class Held:
+        def __init__(self, k):
+            self.k = k
+
+        def step(self, obs):
+            inside[self.k].set()
+            assert release[self.k].wait(5.0)
+            return self.k
+
+    def run(k):
+        simulation._controller_step(Held(k), None)
+        seen.append((k, gc.isenabled()))
+
+    was = gc.isenabled()
+    gc.enable()
+    try:
+        threads = [threading.Thread(target=run, args=(k,)) for k in (0, 1)]
+        threads[0].start()
+        assert inside[0].wait(5.0)
+        threads[1].start()
+        assert inside[1].wait(5.0)
+        assert not gc.isenabled()
+        order = (0, 1) if first_out == "the first in" else (1, 0)
+        release[order[0]].set()
+        threads[order[0]].join(5.0)
+        assert seen == [(order[0], False)]  # the other step is still inside: still paused
+        release[order[1]].set()
+        threads[order[1]].join(5.0)
+        assert seen[1] == (order[1], True) and gc.isenabled() and simulation._gc_pause["depth"] == 0
+    finally:
+        for e in release:
+            e.set()
+        (gc.enable if was else gc.disable)()
