@@ -8,9 +8,10 @@ asked for, the controller's state and the tick's observation are copied.  Each t
 the named parts below, and the fastest replay is printed -- the estimate least disturbed by the host, whose
 speed changes within seconds.  The parts nest: ``solver`` (``_minimize``) holds ``model`` (the SQP's
 Gauss-Newton model and rows' Jacobian), ``value`` (cost and selected rows at a point), ``qp`` / ``elastic``, and
-``re-check`` (a full-set violation, also called by the warm start); outside it, ``reconstruct`` (the errors from
+``re-check`` (every full-set violation of the tick: most in the solver, the warm start's two and the first
+best-point check outside it, so ``re-check`` overlaps ``warm start``); outside it, ``reconstruct`` (the errors from
 the samples, with the ``window`` of desired positions), ``predictor`` (built for a new structure) and ``warm start``.
-The counts are the calls.  One BLAS thread.  ``paper_notes.md`` D14 quotes it.
+The counts are the calls (a cached re-check counts too).  One BLAS thread.  ``paper_notes.md`` D14 quotes it.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from contextlib import contextmanager
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from reference import estimation
+from reference import estimation, simulation
 from reference.assemble import run_scenario
 from reference.mpc import MPCController, controller, desired, problem, sqp
 from reference.scenario import load_scenario
@@ -49,7 +50,8 @@ PARTS = (
 
 
 def capture(ticks, solver="sqp"):
-    """The paper scenario's controller after its loop to ``max(ticks)``, and ``{tick: (state, observation)}``."""
+    """The paper scenario's controller after its loop to ``max(ticks)``, ``{tick: (state, observation)}`` and the
+    loop's :class:`~reference.simulation.SimResult`."""
     sc = load_scenario(PAPER)
     ctrl = MPCController.from_scenario(sc, "corrected", solver=solver)
     saved, step = {}, ctrl.step
@@ -66,7 +68,7 @@ def capture(ticks, solver="sqp"):
     missing = sorted(set(ticks) - set(saved))
     if missing:
         raise SystemExit(f"--ticks: the run ended at tick {len(res.solve_time) - 1}, before tick {missing[0]}")
-    return ctrl, saved
+    return ctrl, saved, res
 
 
 @contextmanager
@@ -94,17 +96,20 @@ def _timers(acc, cnt):
 
 
 def replay(ctrl, state, repeats):
-    """Replay one captured tick ``repeats`` times; the fastest replay's ``(parts [ms], counts, info)``."""
-    best = None
+    """Replay one captured tick ``repeats`` times, through the simulator's controller call (the garbage collector
+    paused, as in the loop); ``(parts [ms], counts, output)`` of the fastest replay and every replay's step [ms]."""
+    best, steps = None, []
     for _ in range(repeats):
         acc, cnt = defaultdict(float), defaultdict(int)
         d, obs = state
+        ctrl.__dict__.clear()
         ctrl.__dict__.update(copy.deepcopy(d))
         with _timers(acc, cnt):
-            out = ctrl.step(obs)
-        if best is None or acc["step"] < best[0]["step"]:
-            best = ({k: v * 1e3 for k, v in acc.items()}, dict(cnt), dict(out.info))
-    return best
+            out = simulation._controller_step(ctrl, copy.deepcopy(obs))
+        steps.append(acc["step"] * 1e3)
+        if best is None or steps[-1] < best[0]["step"]:
+            best = ({k: v * 1e3 for k, v in acc.items()}, dict(cnt), out)
+    return (*best, steps)
 
 
 def main(argv=None):
@@ -123,11 +128,12 @@ def main(argv=None):
         raise SystemExit("--ticks: expected ticks >= 0; --repeats: expected at least 1")
     rows = {}
     with threadpool_limits(1, "blas"):
-        ctrl, saved = capture(set(ticks), args.solver)
+        ctrl, saved, _ = capture(set(ticks), args.solver)
         print(f"paper scenario, corrected MPC, {args.solver}: the fastest of {repeats} replays of each tick [ms] "
               "(calls)")
         for k in ticks:
-            parts, cnt, info = rows[k] = replay(ctrl, saved[k], repeats)
+            parts, cnt, out, _ = rows[k] = replay(ctrl, saved[k], repeats)
+            info = out.info
             line = "  ".join(f"{label} {parts[label]:.2f} ({cnt[label]})" for label, _, _ in PARTS
                              if label in parts and label != "step")
             print(f"  tick {k:5d}: step {parts['step']:.2f}, outside the solver "

@@ -191,7 +191,11 @@ def test_gc_pauses_counts_no_collection_inside_a_paused_step_and_some_inside_an_
     assert sum(paused["inside"]) == 0 and paused["collections"][0] > 0
     assert unpaused["inside"][0] > 0 and unpaused["longest_inside_ms"] > 0.0
     assert paused["min_pair"] == unpaused["min_pair"]
+    from reference import simulation
+
+    real = simulation._controller_step
     out = gc_pauses.main(["--quick"])
+    assert simulation._controller_step is real
     assert sorted(out) == [("sqp", "paused"), ("sqp", "unpaused")]
     assert "medians of the runs" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="--solvers: expected"):
@@ -201,19 +205,25 @@ def test_gc_pauses_counts_no_collection_inside_a_paused_step_and_some_inside_an_
 
 
 def test_tick_parts_quick_replays_each_captured_tick_with_the_same_iterations_and_restores_the_code(capsys):
-    """``benchmarks.tick_parts --quick``: ticks 3 and 5 of the paper scenario captured and replayed twice each;
-    the parts nest inside the step (the solver's inside it, positive), the replays' QP steps are those of the
-    loop, the timed methods are the real ones again afterwards; bad ``--ticks`` are a one-line error."""
+    """``benchmarks.tick_parts``: ticks 3 and 5 of the paper scenario captured and replayed; each replay gives the
+    loop's QP steps and inputs, the parts nest inside the step, the one reported is the fastest replay, and the
+    timed methods are the real ones again afterwards; bad ``--ticks`` are a one-line error."""
     from benchmarks import tick_parts
 
     before = [owner.__dict__[name] for _, owner, name in tick_parts.PARTS]
-    rows = tick_parts.main(["--quick"])
-    assert [owner.__dict__[name] for _, owner, name in tick_parts.PARTS] == before
-    assert sorted(rows) == [3, 5]
-    for parts, counts, info in rows.values():
+    ctrl, saved, res = tick_parts.capture({3, 5})
+    for k in (3, 5):
+        parts, counts, out, steps = tick_parts.replay(ctrl, saved[k], 3)
+        assert out.info["nit"] == res.info[k]["nit"] >= 1
+        np.testing.assert_array_equal(out.u, res.u_c[k])
+        assert len(steps) == 3 and parts["step"] == min(steps)
         assert parts["step"] >= parts["solver"] + parts["reconstruct"] > 0.0
         assert parts["solver"] >= parts["model"] + parts["qp"] > 0.0
-        assert counts["step"] == counts["solver"] == 1 and counts["qp"] >= info["nit"] >= 1
+        assert counts["step"] == counts["solver"] == 1 and counts["qp"] >= out.info["nit"]
+    assert [owner.__dict__[name] for _, owner, name in tick_parts.PARTS] == before
+    rows = tick_parts.main(["--quick"])
+    assert sorted(rows) == [3, 5]
+    assert [owner.__dict__[name] for _, owner, name in tick_parts.PARTS] == before
     assert "tick     3: step" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="--ticks: expected comma-separated integers"):
         tick_parts.main(["--ticks", "3,x"])
@@ -250,3 +260,25 @@ def test_lockstep_takes_the_turn_outside_the_collectors_pause_and_restores_the_s
     assert sorted(out) == ["slsqp", "sqp"] and simulation._controller_step is real
     assert len(seen) == 10 and {s for s, _, _ in seen} == {"slsqp", "sqp"}
     assert all(depth == 1 and not enabled for _, depth, enabled in seen)
+
+
+def test_tick_parts_reports_the_fastest_replay_not_the_last(monkeypatch):
+    """Replays whose step takes 3, 1 and 2 s (injected timers): the parts reported are those of the second, in ms."""
+    from contextlib import contextmanager
+
+    from benchmarks import tick_parts
+
+    ctrl, saved, _ = tick_parts.capture({2})
+    times = iter([3.0, 1.0, 2.0])
+
+    @contextmanager
+    def fake(acc, cnt):
+        yield
+        acc["step"] = next(times)
+        acc["model"] = acc["step"] / 10
+        cnt["step"] = 1
+
+    monkeypatch.setattr(tick_parts, "_timers", fake)
+    parts, counts, out, steps = tick_parts.replay(ctrl, saved[2], 3)
+    assert steps == [3000.0, 1000.0, 2000.0]
+    assert parts == {"step": 1000.0, "model": 100.0} and counts == {"step": 1}
