@@ -31,7 +31,7 @@ def _active_value(prob, x):
     return float(vals.min()) if vals.size else np.inf
 
 
-def capture(scenario, n_max, seed, duration=None):
+def capture(scenario, n_max, seed, duration=None, solver="slsqp"):
     """Run the closed loop with the corrected MPC; keep the problems of ticks with active constraints (Eqs. (21)-(25)).
 
     Parameters
@@ -43,6 +43,9 @@ def capture(scenario, n_max, seed, duration=None):
         Network seed.
     duration : float, optional
         Run length [s].
+    solver : {"slsqp", "sqp"}
+        The loop's solver (``[mpc] solver``): which answers the later ticks start from.  Each captured problem is
+        the one its tick posed, whoever solves it again.
 
     Returns
     -------
@@ -51,7 +54,7 @@ def capture(scenario, n_max, seed, duration=None):
         ``prob, x0, gamma, tick, status_run``.
     res : reference.simulation.SimResult
     """
-    ctrl = MPCController.from_scenario(scenario, setting="corrected")
+    ctrl = MPCController.from_scenario(scenario, setting="corrected", solver=solver)
     kept = []
     solve = ctrl._solve
     tick = [0]

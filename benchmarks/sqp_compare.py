@@ -1,12 +1,14 @@
 """The Gauss-Newton SQP beside SLSQP and IPOPT on the MPC of Eqs. (21)-(25): captured problems, QPs, closed loops.
 
 ``python -m benchmarks.sqp_compare [--quick] [--no-casadi] [--json PATH] [--parts problems,qp,loops]
-[--counts N:K,...]``
+[--counts N:K[:range:R|:knn:K][@sqp],...]``
 
 (problems) The problems of the ticks with active constraints (:func:`benchmarks.mpc_capture.capture`) of the
     paper scenario (``validation/scenarios/paper.toml``, seed 1; the :data:`PAPER_HARDEST` hardest by SLSQP's
     iteration count, the ticks right after a detection) and of formations of N robots
-    (:func:`benchmarks.mpc_capture.formation_dict`, evenly spaced), each solved again by SLSQP (the
+    (:func:`benchmarks.mpc_capture.formation_dict`, evenly spaced; ``--counts 50:10:range:3@sqp``: over a range
+    graph, captured from a loop run with the SQP, since SLSQP's breaks the radii at N = 50), each solved again by
+    SLSQP (the
     controller's ``_solve``), the SQP (the same ``_solve`` with :func:`reference.mpc.sqp.minimize_sqp` as
     its minimizer, a fresh :class:`~reference.mpc.sqp.SQPState` per problem: no warm start from another
     tick) and IPOPT (:class:`benchmarks.casadi_mpc.CasadiMPC`, as in :mod:`benchmarks.mpc_compare`): time
@@ -154,9 +156,19 @@ def summarize(name, recs, feas_tol):
     return row
 
 
+def _cases(counts):
+    """``counts`` as a list of ``(N, problems, graph, capture solver)``: a dict ``{N: problems}`` (the complete
+    graph, captured with SLSQP) or such a list (:func:`_counts`)."""
+    if counts is None:
+        counts = COUNTS
+    if isinstance(counts, dict):
+        return [(int(n), int(k), "complete", "slsqp") for n, k in counts.items()]
+    return list(counts)
+
+
 def captured_sets(quick, counts=None):
     """``[(name, controller, items)]``: the paper scenario's hardest active ticks and the formations' (Section 4);
-    ``counts`` ``{N: problems}`` (default :data:`COUNTS`)."""
+    ``counts``: :func:`_cases` (default :data:`COUNTS`)."""
     sets = []
     if quick:
         sc = scenario_from_dict(formation_dict(3, 3), source="formation N=3 seed=3")
@@ -168,10 +180,17 @@ def captured_sets(quick, counts=None):
     effort = [_timed_solve(ctrl, it)["nit"] for it in items]
     order = sorted(range(len(items)), key=lambda i: (-effort[i], items[i]["tick"]))[:PAPER_HARDEST]
     sets.append((f"paper, {PAPER_HARDEST} hardest", ctrl, [items[i] for i in sorted(order)]))
-    for n, n_max in (COUNTS if counts is None else counts).items():
-        sc = scenario_from_dict(formation_dict(n, n), source=f"formation N={n} seed={n}")
-        ctrl, items, _ = capture(sc, n_max, n)
-        sets.append((f"formation N={n}", ctrl, items))
+    for n, n_max, graph, solver in _cases(counts):
+        d = formation_dict(n, n)
+        name = f"formation N={n}"
+        if graph != "complete":
+            d.setdefault("network", {})["graph"] = graph
+            name += f" {graph['kind']}:{graph.get('radius', graph.get('k'))}"
+        if solver != "slsqp":
+            name += f"@{solver}"
+        sc = scenario_from_dict(d, source=f"formation N={n} seed={n}")
+        ctrl, items, _ = capture(sc, n_max, n, solver=solver)
+        sets.append((name, ctrl, items))
     return sets
 
 
@@ -358,21 +377,24 @@ def _gap(d):
 
 def print_problems(rows):
     """The table of the captured problems (one line per case)."""
-    print(f"{'case':<24} {'#':>3} {'vars':>7} | {'SLSQP med/p95/max ms':>23} | {'SQP med/p95/max ms':>23} | "
+    print(f"{'case':<30} {'#':>3} {'vars':>7} | {'SLSQP med/p95/max ms':>23} | {'SQP med/p95/max ms':>23} | "
           f"{'IPOPT med/p95/max ms':>23} | {'gap S med/max':>17} | {'gap Q med/max':>17} | {'infeas S/Q/I':>12} | "
           f"{'max viol S/Q/I [m]':>26} | disagree")
     for r in rows:
+        if not r["problems"]:
+            print(f"{r['case']:<30}   0 (no tick with an active pair or obstacle row was captured)")
+            continue
         s, q, i = r.get("slsqp"), r.get("sqp"), r.get("ipopt")
         inf = "/".join(str(d["infeasible"]) if d else "-" for d in (s, q, i))
         viol = " ".join(f"{d['max_violation']:8.1e}" if d else "       -" for d in (s, q, i))
-        print(f"{r['case']:<24} {r['problems']:>3} {r['vars'][0]:>3}-{r['vars'][1]:<3} | {_t(s)} | {_t(q)} | {_t(i)} | "
+        print(f"{r['case']:<30} {r['problems']:>3} {r['vars'][0]:>3}-{r['vars'][1]:<3} | {_t(s)} | {_t(q)} | {_t(i)} | "
               f"{_gap(s)} | {_gap(q)} | {inf:>12} | {viol:>26} | {r['disagree']}")
         if "speedup_vs_ipopt_median" in r:
             sp = r["speedup_vs_ipopt_median"]
-            print(f"{'':<24} IPOPT / SLSQP {sp['slsqp']:.1f}x, IPOPT / SQP {sp['sqp']:.1f}x at the median; "
+            print(f"{'':<30} IPOPT / SLSQP {sp['slsqp']:.1f}x, IPOPT / SQP {sp['sqp']:.1f}x at the median; "
                   f"CPU medians S/Q {s['cpu_median_ms']:.1f}/{q['cpu_median_ms']:.1f} ms")
         for tick, why in r["disagree_ticks"]:
-            print(f"{'':<24} tick {tick}: {why}")
+            print(f"{'':<30} tick {tick}: {why}")
 
 
 def print_qps(out):
@@ -415,8 +437,9 @@ def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", 
         Also write every number there.
     parts : iterable of str
         Of ``"problems"``, ``"qp"``, ``"loops"``.
-    counts : dict, optional
-        ``{N: problems}`` of the captured formations (default :data:`COUNTS`).
+    counts : dict or list, optional
+        ``{N: problems}`` of the captured formations, or ``[(N, problems, graph, capture solver)]`` (:func:`_counts`;
+        default :data:`COUNTS`).
 
     Returns
     -------
@@ -436,8 +459,8 @@ def main(quick=False, use_casadi=True, json_path=None, parts=("problems", "qp", 
             print("captured problems: times [ms], gaps to IPOPT's cost (both feasible), violations on the full set")
             rows = []
             for name, ctrl, items in sets:
-                ctrl_q = make_controller_like(ctrl, "sqp")
-                recs = solve_problems(ctrl, ctrl_q, items, use_casadi)
+                ctrl_s, ctrl_q = make_controller_like(ctrl, "slsqp"), make_controller_like(ctrl, "sqp")
+                recs = solve_problems(ctrl_s, ctrl_q, items, use_casadi)
                 rows.append(summarize(name, recs, ctrl.settings.feas_tol))
             print_problems(rows)
             out["problems"] = rows
@@ -469,17 +492,37 @@ def _cli(argv=None):
     ap.add_argument("--no-casadi", action="store_true", help="skip the IPOPT column")
     ap.add_argument("--json", default=None, help="write the results as JSON to this path")
     ap.add_argument("--parts", default="problems,qp,loops", help="comma-separated: problems, qp, loops")
-    ap.add_argument("--counts", default=None, type=_counts, help="captured formations N:problems,... (default 3:40,10:30)")
+    ap.add_argument("--counts", default=None, type=_counts, help="captured formations N:problems[:range:R|:knn:K][@sqp],... (default 3:40,10:30)")
     a = ap.parse_args(argv)
     main(quick=a.quick, use_casadi=not a.no_casadi, json_path=a.json, parts=tuple(a.parts.split(",")), counts=a.counts)
 
 
 def _counts(text):
-    """``--counts``: ``N:problems,...`` -> ``{N: problems}``."""
-    try:
-        return {int(k): int(v) for k, v in (c.split(":") for c in text.split(","))}
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected N:problems,... (as 3:40,20:20), got {text!r}") from None
+    """``--counts``: ``N:problems[:range:R | :knn:K][@sqp],...`` -> ``[(N, problems, graph, capture solver)]``.
+
+    The graph is the formation's ``[network] graph`` (complete by default); ``@sqp`` captures the problems from a
+    loop run with the SQP (SLSQP's loop breaks the radii at N = 50, ``benchmarks/README.md``)."""
+    out = []
+    for item in text.split(","):
+        spec, _, solver = item.partition("@")
+        parts = spec.split(":")
+        try:
+            n, k = int(parts[0]), int(parts[1])
+            if len(parts) == 2:
+                graph = "complete"
+            elif len(parts) == 4 and parts[2] == "range":
+                graph = {"kind": "range", "radius": float(parts[3])}
+            elif len(parts) == 4 and parts[2] == "knn":
+                graph = {"kind": "knn", "k": int(parts[3])}
+            else:
+                raise ValueError
+            if solver not in ("", "slsqp", "sqp"):
+                raise ValueError
+        except (ValueError, IndexError):
+            raise argparse.ArgumentTypeError(
+                f"expected N:problems[:range:R|:knn:K][@sqp],... (as 3:40,50:10:range:3@sqp), got {item!r}") from None
+        out.append((n, k, graph, solver or "slsqp"))
+    return out
 
 
 if __name__ == "__main__":

@@ -305,6 +305,41 @@ def test_benchmark_quick_mode_runs_and_counts():
     assert set(out["qp"]) >= {"daqp", "piqp", "daqp warm"}
 
 
+def test_benchmark_counts_parse_graphs_and_the_capture_solver_and_the_sqp_loop_captures_its_problems(monkeypatch):
+    """``--counts N:K[:range:R|:knn:K][@sqp]``: a graph and the loop's solver per case, a bad entry a one-line
+    error naming the form; a case captured from the SQP's loop holds the problems its ticks posed, and SLSQP and the
+    SQP each solve them (the SLSQP column is not the capture's SQP controller)."""
+    import argparse
+
+    from benchmarks import sqp_compare
+
+    assert sqp_compare._counts("3:40,50:10:range:3@sqp,20:5:knn:4") == [
+        (3, 40, "complete", "slsqp"), (50, 10, {"kind": "range", "radius": 3.0}, "sqp"),
+        (20, 5, {"kind": "knn", "k": 4}, "slsqp")]
+    assert sqp_compare._cases({3: 40}) == [(3, 40, "complete", "slsqp")]
+    for bad in ("50:x", "50:3:range", "50:3:ring:2", "50:3@ipopt"):
+        with pytest.raises(argparse.ArgumentTypeError, match=r"expected N:problems\[:range:R\|:knn:K\]\[@sqp\]"):
+            sqp_compare._counts(bad)
+    captured = []
+    real = sqp_compare.capture
+
+    def short(sc, n_max, seed, duration=None, solver="slsqp"):
+        out = real(sc, 2, seed, duration=1.5, solver=solver)
+        captured.append((solver, out[0].settings.solver, len(out[1])))
+        return out
+
+    monkeypatch.setattr(sqp_compare, "capture", short)
+    used = []
+    timed = sqp_compare._timed_solve
+    monkeypatch.setattr(sqp_compare, "_timed_solve", lambda c, it: used.append(c.settings.solver) or timed(c, it))
+    out = sqp_compare.main(use_casadi=False, parts=("problems",), counts=[(3, 2, {"kind": "range", "radius": 3.0},
+                                                                            "sqp")])
+    assert captured[-1][:2] == ("sqp", "sqp") and captured[-1][2] >= 1
+    row = out["problems"][-1]
+    assert row["case"] == "formation N=3 range:3.0@sqp" and row["problems"] == captured[-1][2]
+    assert used[-2 * row["problems"]:] == ["slsqp", "sqp"] * row["problems"]  # each problem by both solvers
+
+
 def test_formation_loops_quick_mode_runs_both_solvers_and_parses_its_cases(capsys):
     """``python -m benchmarks.formation_loops --quick`` (a smoke run: in its 1 s no pair comes near ``Rc1``): one
     row and one line per (case, solver) with the case's graph; a malformed case is one line naming ``--cases``."""
