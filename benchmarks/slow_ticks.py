@@ -44,20 +44,33 @@ def tick_times(ticks, repeats, solver="sqp"):
     return {t: (times[t], nit[t]) for t in ticks}
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", default=",".join(map(str, TICKS)), help="comma-separated ticks")
-    ap.add_argument("--repeats", type=int, default=4, help="closed loops (each to the last tick)")
+def tick_arguments(ap, ticks, repeats, what):
+    """The ``--ticks``, ``--repeats``, ``--solver`` and ``--quick`` options of a per-tick benchmark (here and
+    :mod:`benchmarks.tick_parts`); ``what``: what one repeat is."""
+    ap.add_argument("--ticks", default=",".join(map(str, ticks)), help="comma-separated ticks")
+    ap.add_argument("--repeats", type=int, default=repeats, help=what)
     ap.add_argument("--solver", default="sqp", choices=("sqp", "slsqp"))
-    ap.add_argument("--quick", action="store_true", help="ticks 3 and 5, 2 loops (smoke test)")
-    args = ap.parse_args(argv)
+    ap.add_argument("--quick", action="store_true", help="ticks 3 and 5, 2 repeats (smoke test)")
+
+
+def parsed_ticks(args):
+    """``(ticks, repeats)`` of :func:`tick_arguments`' options (``--quick``: ticks 3 and 5, 2 repeats); a bad value
+    is a one-line error naming the option."""
     try:
         ticks = (3, 5) if args.quick else tuple(sorted({int(t) for t in args.ticks.split(",")}))
     except ValueError:
         raise SystemExit(f"--ticks: expected comma-separated integers, got {args.ticks!r}") from None
-    if min(ticks) < 0 or args.repeats < 1:
-        raise SystemExit("--ticks: expected ticks >= 0; --repeats: expected at least 1")
     repeats = 2 if args.quick else args.repeats
+    if min(ticks) < 0 or repeats < 1:
+        raise SystemExit("--ticks: expected ticks >= 0; --repeats: expected at least 1")
+    return ticks, repeats
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    tick_arguments(ap, TICKS, 4, "closed loops (each to the last tick)")
+    args = ap.parse_args(argv)
+    ticks, repeats = parsed_ticks(args)
     t0 = time.perf_counter()
     with threadpool_limits(1, "blas"):
         rows = tick_times(ticks, repeats, args.solver)

@@ -1,4 +1,4 @@
-"""Part (qp) of :mod:`benchmarks.sqp_compare`: the QPs the Gauss-Newton SQP poses, solved by each QP solver.
+"""Part (qp) of sqp_compare: the QPs the Gauss-Newton SQP poses on Eqs. (21)-(25), solved by each QP solver.
 
 Every QP the SQP (:func:`reference.mpc.sqp.minimize_sqp`) poses on captured problems is recorded
 (:func:`record_qps`) and solved again by each installed QP solver (:func:`qp_bench`): DAQP and PIQP of

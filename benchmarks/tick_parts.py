@@ -31,6 +31,7 @@ from reference.mpc import MPCController, controller, desired, problem, sqp
 from reference.scenario import load_scenario
 
 from .mpc_timing import PAPER
+from .slow_ticks import parsed_ticks, tick_arguments
 
 TICKS = (300, 1077)
 #: (label, owner, attribute) of each part timed.
@@ -114,18 +115,9 @@ def replay(ctrl, state, repeats):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", default=",".join(map(str, TICKS)), help="comma-separated ticks")
-    ap.add_argument("--repeats", type=int, default=25, help="replays of each tick")
-    ap.add_argument("--solver", default="sqp", choices=("sqp", "slsqp"))
-    ap.add_argument("--quick", action="store_true", help="ticks 3 and 5, 2 replays (smoke test)")
+    tick_arguments(ap, TICKS, 25, "replays of each tick")
     args = ap.parse_args(argv)
-    try:
-        ticks = (3, 5) if args.quick else tuple(sorted({int(t) for t in args.ticks.split(",")}))
-    except ValueError:
-        raise SystemExit(f"--ticks: expected comma-separated integers, got {args.ticks!r}") from None
-    repeats = 2 if args.quick else args.repeats
-    if min(ticks) < 0 or repeats < 1:
-        raise SystemExit("--ticks: expected ticks >= 0; --repeats: expected at least 1")
+    ticks, repeats = parsed_ticks(args)
     rows = {}
     with threadpool_limits(1, "blas"):
         ctrl, saved, _ = capture(set(ticks), args.solver)
