@@ -406,12 +406,14 @@ class _Recorder:
 
         def qp(run, x, g, B, c, A, active, **kw):
             radius, soc, self.keys, n_elastic = run.radius, run.soc, list(run.keys), run.elastic
+            n_first, n_known = run.presumed, run.known
             out = real_qp(run, x, g, B, c, A, active, **kw)
             self.events.append(dict(kind="qp", correction=kw.get("correction", False), x=x.copy(), c=c.copy(),
                                     A=A.copy(), d=out[0].copy(),
                                     y=out[1].copy(), lin_viol=out[3], radius=radius, soc=soc, keys=self.keys,
                                     active=None if active is None else active.copy(), act=out[2].copy(),
-                                    elastic=run.elastic > n_elastic, slack_weight=run.st.sqp_elastic))
+                                    elastic=run.elastic > n_elastic, slack_weight=run.st.sqp_elastic,
+                                    first=run.presumed > n_first, known=run.known > n_known))
             return out
 
         def trial(run, x, d, J, viol, predicted):
@@ -475,8 +477,10 @@ _COUNTS = {  # (seed, settings, warm start, (elastic QPs, corrections, extension
 @pytest.mark.parametrize("case", list(_COUNTS))
 def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case):
     """``nit`` QP steps (added to what ``info`` held), ``soc`` corrections, ``elastic`` inconsistent QPs (each
-    solved again in elastic form, ``elastic_known`` of them without posing the inconsistent QP again): the solver is
-    called ``nit + soc + elastic - elastic_known`` times, ``qp_iter`` is the sum of
+    solved again in elastic form, ``elastic_known`` of them without posing the inconsistent QP again), and
+    ``elastic_first`` QPs posed in elastic form first, ``consistent_elastic`` of them then posed as they are (no
+    slack): the solver is called ``nit + soc + elastic - elastic_known - elastic_first + 2 consistent_elastic``
+    times, ``qp_iter`` is the sum of
     its iterations, ``models`` the Gauss-Newton models built, ``n_eval_sqp`` the cost evaluations, ``extended``
     the extensions of the selection inside the solves, ``radius`` the trust region at the end."""
     seed, over, start, (n_elastic, n_soc, n_extended) = _COUNTS[case]
@@ -489,10 +493,11 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     assert status is None
     run = rec.solves[0]["run"]
     inconsistent = sum(call[1] is None for call in rec.solver_calls)
-    assert info["elastic"] == inconsistent + info["elastic_known"] == run.elastic
-    assert info["elastic_known"] == run.known
-    assert (len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] - info["elastic_known"]
-            == run.iters + run.soc + run.elastic - run.known)
+    first, posed_again = info["elastic_first"], info["consistent_elastic"]  # elastic form first, and without slack
+    assert info["elastic"] == inconsistent + info["elastic_known"] + first - posed_again == run.elastic
+    assert info["elastic_known"] == run.known and first == run.presumed and posed_again == run.consistent_elastic
+    assert (len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] - info["elastic_known"] - first
+            + 2 * posed_again == run.iters + run.soc + run.elastic - run.known - run.presumed + 2 * run.consistent_elastic)
     assert len(rec.of("qp")) == run.iters + run.soc
     assert info["qp_iter"] == sum(call[1][3] for call in rec.solver_calls if call[1] is not None)
     assert info["models"] == rec.models == run.models
@@ -505,6 +510,78 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     if case == "small gain bound":
         assert info["radius"] < st.sqp_tol
         assert info["sqp_message"] == "trust region below sqp_tol: no decrease of the l1 merit"
+
+
+@pytest.mark.parametrize("case", list(_COUNTS))
+@pytest.mark.parametrize("streak", [0, 1, sqp._STREAK])
+def test_elastic_form_first_gives_the_answer_of_posing_every_qp(monkeypatch, case, streak):
+    """After ``_STREAK`` inconsistent QPs in a row the next is posed in its l1-elastic form first, and where that
+    form has no slack the QP is posed as it is: the tick ends where it ends when every QP is posed first (the
+    same iterates, counts and radius), with ``elastic_first - consistent_elastic`` fewer QPs posed.  Lowered to
+    ``streak``, the elastic form goes first more often (at 0 before every QP), with the same answer."""
+    seed, over, start, _ = _COUNTS[case]
+    st = _settings(**over)
+    runs = {}
+    for name, value in (("every QP posed", 10**9), ("elastic first", streak)):
+        monkeypatch.setattr(sqp, "_STREAK", value)
+        prob = _problem(seed)
+        x0 = _hold(prob) if start == "hold" else np.zeros(prob.pred.P)
+        monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 10**9)  # dense elastic QPs: the path elastic-first takes
+        runs[name] = _recorded_tick(monkeypatch, prob, st, x0)
+    (s0, x0_, i0, r0, _), (s1, x1, i1, r1, _) = runs["every QP posed"], runs["elastic first"]
+    assert i0["elastic_first"] == i0["consistent_elastic"] == 0
+    assert s1 == s0 and np.array_equal(x1, x0_) and i1["radius"] == i0["radius"]
+    keys = ("nit", "soc", "elastic", "elastic_known", "models", "n_eval_sqp", "extended")
+    assert {k: i1[k] for k in keys} == {k: i0[k] for k in keys}
+    posed = [len(r.solver_calls) for r in (r0, r1)]
+    assert i1["qp_iter"] == sum(call[1][3] for call in r1.solver_calls if call[1] is not None)  # every QP solved
+    # posed in elastic form first: exactly the QPs (other than the known inconsistent ones) after ``streak``
+    # inconsistent ones in a row; a consistent QP ends the run
+    qps = r1.of("qp")
+    assert [e["first"] for e in qps] == [not e["known"] and i >= streak and all(q["elastic"] for q in qps[i - streak:i])
+                                        for i, e in enumerate(qps)]
+    assert posed[0] - posed[1] == i1["elastic_first"] - 2 * i1["consistent_elastic"]
+    if case in ("small radius", "small gain bound", "corrections"):  # inconsistent QPs in a row
+        assert i1["elastic_first"] > 0
+    if case == "small radius":  # and one of them consistent after all
+        assert i1["consistent_elastic"] > 0
+    if streak == 0:
+        assert i1["elastic_first"] == i1["nit"] + i1["soc"] - i1["elastic_known"] > 0  # before every QP
+        assert i1["consistent_elastic"] == i1["elastic_first"] - (i1["elastic"] - i1["elastic_known"])
+
+
+def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monkeypatch):
+    """``_Run.qp`` poses a QP in its l1-elastic form first exactly when the tick's last ``_STREAK`` QPs were
+    inconsistent (a consistent one, posed or found without slack, ends the run), and not where the elastic QP goes to
+    the sparse solver.  A scripted solver says which QPs are consistent."""
+    prob, st = _problem(0), _settings()
+    P = prob.pred.P
+    m = 3
+    consistent = [False, True, False, False, False, True, False, False, False, True, True, False, False, False]
+    k = 0
+
+    def solver(B, g, A, lo_A, lo, hi, active):
+        if len(g) == P:  # the QP as it is
+            return (np.zeros(P), np.zeros(m), np.zeros(P + m, np.int8), 1) if consistent[k] else None
+        d = np.zeros(P + m)
+        d[P:] = 0.0 if consistent[k] else 1e-3  # its elastic form: slack where the rows are inconsistent
+        return d, np.zeros(m), np.zeros(P + 2 * m, np.int8), 1
+
+    for sparse in (False, True):
+        monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 0 if sparse else 10**9)
+        state = SimpleNamespace(solve_qp=solver, solve_sparse=solver if sparse else None)
+        run = sqp._Run(prob, np.zeros(P), None, st, time.perf_counter() + 60.0, state)
+        first = []
+        for k in range(len(consistent)):
+            n = run.presumed
+            x, c = np.zeros(P), np.full(m, -0.01)  # new objects: no QP is a known inconsistent one
+            run.qp(x, np.zeros(P), np.eye(P), c, np.zeros((m, P)), None)
+            first.append(run.presumed > n)
+        streak = sqp._STREAK
+        expected = [i >= streak and not any(consistent[i - streak:i]) for i in range(len(consistent))]
+        assert first == ([False] * len(consistent) if sparse else expected)
+        assert run.elastic == consistent.count(False)
+        assert run.consistent_elastic == (0 if sparse else sum(f and c for f, c in zip(expected, consistent)))
 
 
 @pytest.mark.parametrize("case", ["two solves", "extension inside a solve", "a stop at the KKT test"])

@@ -26,7 +26,8 @@ in the selected rows ``c`` of Eqs. (23)-(25) (:meth:`MPCProblem.constraints`), t
 with the working set of the previous QP or, on a tick's first QP, with the rows active at the previous tick's answer one
 tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
-replaced by its l1-elastic form (Fletcher's Sl1QP). A step is taken when the l1 merit
+replaced by its l1-elastic form (Fletcher's Sl1QP); after ``_STREAK`` inconsistent QPs in a row the next (a dense one)
+is posed in that form first, and posed as it is only where the elastic step has no slack. A step is taken when the l1 merit
 ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after at most two second-order
 corrections of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
 along it and a row held at its linearized bound ended off it; D12); the radius follows the ratio of the two, and
@@ -71,6 +72,11 @@ _COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per
 # the merit falls by at least _ACCEPT of the model's prediction; the radius shrinks to _SHRINK x the step below
 # _POOR of it and doubles above _GOOD when the step reached the radius.
 _ACCEPT, _POOR, _GOOD, _SHRINK = 1e-4, 0.25, 0.75, 0.25
+# After this many QPs of a tick found inconsistent in a row, the next is posed in its l1-elastic form first (the
+# paper scenario's tick 1052: 12 inconsistent QPs in a row; at N = 50 an inconsistent QP is mostly followed by a
+# consistent one, where the elastic form posed first after one inconsistent QP had no slack 14 times of 14).
+_STREAK = 2
+_NO_SLACK = 1e-12  # an l1-elastic step whose slacks are all at most this [m, m^2] satisfies the linearized rows
 
 
 #: An l1-elastic QP of at least this size (``P + 2m``: gains, slacks, rows) goes to PIQP's sparse solver: its slack
@@ -102,6 +108,9 @@ class _Run:
         self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
         self.soc_failed = 0  # corrections the QP solver failed on (the step's own rating stood)
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
+        self.streak = 0  # the tick's last QPs found inconsistent in a row; from _STREAK on, the next is posed elastic
+        self.presumed = 0  # QPs posed in elastic form first; of them, consistent_elastic had no slack (posed again)
+        self.consistent_elastic = 0
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
         self.radius = settings.sqp_radius
@@ -134,14 +143,27 @@ class _Run:
         lo = np.maximum(-self.ub - x, -self.radius)
         hi = np.minimum(self.ub - x, self.radius)
         k = self.inconsistent
+        presumed = False
         if k is not None and k[0] is x and k[1] is c and k[2] is A and self.radius <= k[3]:
             self.known, res = self.known + 1, None
+        elif self.streak >= _STREAK and not self._sparse_elastic(P, m):
+            self.presumed, res, presumed = self.presumed + 1, None, True
         else:
             res = self._solve(B, g, A, -c, lo, hi, active)
             if res is None and not correction:
                 self.inconsistent = (x, c, A, self.radius)
         if res is None:
             res = self._elastic(g, B, c, A, lo, hi)
+            self.streak += 1
+            if presumed and float(res[0][P:].max(initial=0.0)) <= _NO_SLACK:
+                # no slack: the QP is likely consistent after all; posed as such, it gives the answer it gives without
+                # the elastic form first (not an elastic step, with its merit weight and stopping test)
+                regular = self._solve(B, g, A, -c, lo, hi, active)
+                if regular is not None:
+                    self.elastic, self.consistent_elastic = self.elastic - 1, self.consistent_elastic + 1
+                    self.streak, self.qp_iter, res = 0, self.qp_iter + res[3], regular
+        else:
+            self.streak = 0
         d, y, act, it = res
         self.qp_iter += it
         d = d[:P]
@@ -163,6 +185,10 @@ class _Run:
             self.sparse_failed += 1
             return dense()
 
+    def _sparse_elastic(self, P, m):
+        """The l1-elastic QP of ``P`` gains and ``m`` rows goes to PIQP's sparse solver (:data:`ELASTIC_SPARSE_MIN`)."""
+        return self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN
+
     def _elastic(self, g, B, c, A, lo, hi):
         """``min 0.5 d'Bd + g'd + nu_e sum(s)``, ``c + A d + s >= 0``, ``s >= 0`` (Fletcher's Sl1QP subproblem)."""
         P, m = len(g), len(c)
@@ -174,7 +200,7 @@ class _Run:
             warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
             return self.state.solve_qp(*elastic_form(g, B, c, A, lo, hi, nu), warm)
 
-        if self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN:
+        if self._sparse_elastic(P, m):
             res = self._sparse_first((*elastic_form(g, B, c, A, lo, hi, nu, sparse_form=True), None), dense)
         else:
             res = dense()
@@ -355,7 +381,8 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (of which ``elastic_known``
         without posing the inconsistent QP again), ``extended`` (of which ``withdrawn`` withdrew the step that
         found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed on), ``models``,
-        ``radius``, ``sparse_failed`` and any message.
+        ``radius``, ``sparse_failed``, ``elastic_first`` (QPs posed in elastic form first; ``consistent_elastic`` of
+        them without slack, then posed as they are) and any message.
     state : SQPState, optional
         Carried across ticks by the controller (a fresh one when left out).
 
@@ -388,5 +415,6 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info["nit"] = info.get("nit", 0) + run.iters
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
                 extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
-                sparse_failed=run.sparse_failed, withdrawn=run.withdrawn, soc_failed=run.soc_failed)
+                sparse_failed=run.sparse_failed, withdrawn=run.withdrawn, soc_failed=run.soc_failed,
+                elastic_first=run.presumed, consistent_elastic=run.consistent_elastic)
     return status, run.x
