@@ -496,6 +496,7 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     first, posed_again = info["elastic_first"], info["consistent_elastic"]  # elastic form first, and without slack
     assert info["elastic"] == inconsistent + info["elastic_known"] + first - posed_again == run.elastic
     assert info["elastic_known"] == run.known and first == run.presumed and posed_again == run.consistent_elastic
+    assert info["soc_failed"] == run.soc_failed == 0 and info["withdrawn"] == run.withdrawn  # no QP solver failed
     assert (len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] - info["elastic_known"] - first
             + 2 * posed_again == run.iters + run.soc + run.elastic - run.known - run.presumed + 2 * run.consistent_elastic)
     assert len(rec.of("qp")) == run.iters + run.soc
