@@ -387,6 +387,7 @@ class _Recorder:
         self.solver_calls, self.events, self.solves, self.models, self.values = [], [], [], 0, 0
         self.keys = None  # the rows of the QP being solved
         self.sparse_calls = 0  # of the solver calls, those to PIQP's sparse solver
+        self.solver_sizes = []  # variables of each solver call's QP
         real_solver, real_model, real_qp = state.solve_qp, sqp._Run.model, sqp._Run.qp
         real_trial, real_solve, real_gn, real_value = sqp._trial, sqp._solve_selected, sqp.gauss_newton, sqp._Run.value
 
@@ -394,6 +395,7 @@ class _Recorder:
             def solver(B, g, A, lo_A, lo, hi, active):
                 res = real(B, g, A, lo_A, lo, hi, active)
                 self.solver_calls.append((None if active is None else active.copy(), res, self.keys))
+                self.solver_sizes.append(len(g))  # the gains, or the gains and slacks of an elastic form
                 self.sparse_calls += sparse
                 return res
 
@@ -476,11 +478,11 @@ _COUNTS = {  # (seed, settings, warm start, (elastic QPs, corrections, extension
 
 @pytest.mark.parametrize("case", list(_COUNTS))
 def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case):
-    """``nit`` QP steps (added to what ``info`` held), ``soc`` corrections, ``elastic`` inconsistent QPs (each
-    solved again in elastic form, ``elastic_known`` of them without posing the inconsistent QP again), and
-    ``elastic_first`` QPs posed in elastic form first, ``consistent_elastic`` of them then posed as they are (no
-    slack): the solver is called ``nit + soc + elastic - elastic_known - elastic_first + 2 consistent_elastic``
-    times, ``qp_iter`` is the sum of
+    """``nit`` QP steps (added to what ``info`` held), ``soc`` corrections, ``elastic`` QPs answered in elastic form
+    (the inconsistent ones posed, ``elastic_known`` not posed again, and those of the ``elastic_first`` QPs posed in
+    elastic form first whose elastic step had slack; the other ``elastic_first_posed`` then posed as they are): the
+    QPs are posed as they are ``nit + soc - elastic_known - elastic_first + elastic_first_posed`` times,
+    ``qp_iter`` is the sum of
     its iterations, ``models`` the Gauss-Newton models built, ``n_eval_sqp`` the cost evaluations, ``extended``
     the extensions of the selection inside the solves, ``radius`` the trust region at the end."""
     seed, over, start, (n_elastic, n_soc, n_extended) = _COUNTS[case]
@@ -492,13 +494,17 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     assert (rec.sparse_calls > 0) == (case == "small radius" and state.solve_sparse is not None)
     assert status is None
     run = rec.solves[0]["run"]
-    inconsistent = sum(call[1] is None for call in rec.solver_calls)
-    first, posed_again = info["elastic_first"], info["consistent_elastic"]  # elastic form first, and without slack
-    assert info["elastic"] == inconsistent + info["elastic_known"] + first - posed_again == run.elastic
-    assert info["elastic_known"] == run.known and first == run.presumed and posed_again == run.consistent_elastic
+    P = prob.pred.P
+    as_it_is = [call for call, n in zip(rec.solver_calls, rec.solver_sizes) if n == P]  # elastic forms: P + m
+    inconsistent = sum(call[1] is None for call in as_it_is)
+    first, posed = info["elastic_first"], info["elastic_first_posed"]  # elastic form first; then posed as it is
+    assert info["elastic"] == inconsistent + info["elastic_known"] + first - posed == run.elastic
+    assert info["elastic_known"] == run.known and first == run.presumed and posed == run.posed
+    assert info["elastic_first_failed"] == run.elastic_failed == 0
     assert info["soc_failed"] == run.soc_failed == 0 and info["withdrawn"] == run.withdrawn  # no QP solver failed
-    assert (len(rec.solver_calls) == info["nit"] - 5 + info["soc"] + info["elastic"] - info["elastic_known"] - first
-            + 2 * posed_again == run.iters + run.soc + run.elastic - run.known - run.presumed + 2 * run.consistent_elastic)
+    assert (len(as_it_is) == info["nit"] - 5 + info["soc"] - info["elastic_known"] - first + posed
+            == run.iters + run.soc - run.known - run.presumed + run.posed)
+    assert len(rec.solver_calls) - len(as_it_is) >= info["elastic"]  # every elastic answer from a solve
     assert len(rec.of("qp")) == run.iters + run.soc
     assert info["qp_iter"] == sum(call[1][3] for call in rec.solver_calls if call[1] is not None)
     assert info["models"] == rec.models == run.models
@@ -513,14 +519,26 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
         assert info["sqp_message"] == "trust region below sqp_tol: no decrease of the l1 merit"
 
 
-@pytest.mark.parametrize("case", list(_COUNTS))
+# Besides _COUNTS: ticks with QPs known to be inconsistent (elastic_known > 0), and the two where, before the
+# trust-region condition of the rule, an elastic form posed first had slack although its QP was consistent (seed 4,
+# multipliers 1719 against a slack weight of 1000) or failed in DAQP (seed 8, after one inconsistent QP).
+_FIRST_CASES = {**{k: v[:3] for k, v in _COUNTS.items()},
+                "known, from the hold start": (6, dict(gain_bound=2.0), "hold"),
+                "known, from zero": (0, dict(gain_bound=1.0), "zero"),
+                "consistent with slack": (4, dict(sqp_radius=0.05), "zero"),
+                "elastic form failing": (8, dict(), "zero")}
+
+
+@pytest.mark.parametrize("case", list(_FIRST_CASES))
 @pytest.mark.parametrize("streak", [0, 1, sqp._STREAK])
 def test_elastic_form_first_gives_the_answer_of_posing_every_qp(monkeypatch, case, streak):
-    """After ``_STREAK`` inconsistent QPs in a row the next is posed in its l1-elastic form first, and where that
-    form has no slack the QP is posed as it is: the tick ends where it ends when every QP is posed first (the
-    same iterates, counts and radius), with ``elastic_first - consistent_elastic`` fewer QPs posed.  Lowered to
-    ``streak``, the elastic form goes first more often (at 0 before every QP), with the same answer."""
-    seed, over, start, _ = _COUNTS[case]
+    """After ``_STREAK`` inconsistent QPs in a row, in a trust region no larger, the next QP is posed in its
+    l1-elastic form first: the tick ends where it ends when every QP is posed as it is first (the same iterates,
+    counts, including the known inconsistent QPs, and radius), with ``elastic_first`` fewer QPs posed as they are
+    (none posed again after an elastic form without slack, unless the rule is lowered to ``streak = 0``, where the
+    elastic form goes first more often, with the same answer).  Two cases failed before the trust-region condition
+    (``_FIRST_CASES``)."""
+    seed, over, start = _FIRST_CASES[case]
     st = _settings(**over)
     runs = {}
     for name, value in (("every QP posed", 10**9), ("elastic first", streak)):
@@ -530,59 +548,84 @@ def test_elastic_form_first_gives_the_answer_of_posing_every_qp(monkeypatch, cas
         monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 10**9)  # dense elastic QPs: the path elastic-first takes
         runs[name] = _recorded_tick(monkeypatch, prob, st, x0)
     (s0, x0_, i0, r0, _), (s1, x1, i1, r1, _) = runs["every QP posed"], runs["elastic first"]
-    assert i0["elastic_first"] == i0["consistent_elastic"] == 0
-    assert s1 == s0 and np.array_equal(x1, x0_) and i1["radius"] == i0["radius"]
+    assert i0["elastic_first"] == i0["elastic_first_posed"] == 0
+    assert s1 == s0 is None and np.array_equal(x1, x0_) and i1["radius"] == i0["radius"]
     keys = ("nit", "soc", "elastic", "elastic_known", "models", "n_eval_sqp", "extended")
     assert {k: i1[k] for k in keys} == {k: i0[k] for k in keys}
-    posed = [len(r.solver_calls) for r in (r0, r1)]
+    assert i1["elastic_first_failed"] == 0 and (streak == 0 or i1["elastic_first_posed"] == 0)
     assert i1["qp_iter"] == sum(call[1][3] for call in r1.solver_calls if call[1] is not None)  # every QP solved
     # posed in elastic form first: exactly the QPs (other than the known inconsistent ones) after ``streak``
-    # inconsistent ones in a row; a consistent QP ends the run
+    # inconsistent ones in a row, in a trust region no larger than the last inconsistent one's
     qps = r1.of("qp")
+    last = [max([q["radius"] for q in qps[:i] if q["elastic"]][-1:], default=0.0) for i in range(len(qps))]
     assert [e["first"] for e in qps] == [not e["known"] and i >= streak and all(q["elastic"] for q in qps[i - streak:i])
-                                        for i, e in enumerate(qps)]
-    assert posed[0] - posed[1] == i1["elastic_first"] - 2 * i1["consistent_elastic"]
-    if case in ("small radius", "small gain bound", "corrections"):  # inconsistent QPs in a row
+                                        and e["radius"] <= last[i] for i, e in enumerate(qps)]
+    # one call saved per elastic form with slack, one more made per form without (posed again: consistent here)
+    assert len(r0.solver_calls) - len(r1.solver_calls) == i1["elastic_first"] - 2 * i1["elastic_first_posed"]
+    if case in ("small gain bound", "corrections") or case.startswith("known"):  # inconsistent QPs in a row
         assert i1["elastic_first"] > 0
-    if case == "small radius":  # and one of them consistent after all
-        assert i1["consistent_elastic"] > 0
-    if streak == 0:
-        assert i1["elastic_first"] == i1["nit"] + i1["soc"] - i1["elastic_known"] > 0  # before every QP
-        assert i1["consistent_elastic"] == i1["elastic_first"] - (i1["elastic"] - i1["elastic_known"])
+    if case.startswith("known"):
+        assert i1["elastic_known"] > 0
+
+
+# Scripted QPs of test_elastic_form_first_...: C consistent; I inconsistent (its elastic form has slack); N consistent
+# in its elastic form (no slack) but reported infeasible as it is; F its elastic form failing once, then consistent
+# as it is; G the same, then inconsistent; R consistent, in a trust region twice as large (then back).
+_SCRIPT = "ICIIICIIICCIIIRIIINICCIIFIIGIIIC"
 
 
 def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monkeypatch):
     """``_Run.qp`` poses a QP in its l1-elastic form first exactly when the tick's last ``_STREAK`` QPs were
-    inconsistent (a consistent one, posed or found without slack, ends the run), and not where the elastic QP goes to
-    the sparse solver.  A scripted solver says which QPs are consistent."""
+    inconsistent, in a trust region no larger than the last one's, and its elastic form is dense (whether PIQP's
+    sparse solver is there or not); then it poses the QP as it is where that form has no slack or its solver failed,
+    and keeps the answer of the QP as it is where that is consistent.  A scripted solver says what each QP is
+    (``_SCRIPT``)."""
     prob, st = _problem(0), _settings()
-    P = prob.pred.P
-    m = 3
-    consistent = [False, True, False, False, False, True, False, False, False, True, True, False, False, False]
-    k = 0
+    P, m = prob.pred.P, 3
+    qp, calls, fails, warm = 0, [], True, []
 
     def solver(B, g, A, lo_A, lo, hi, active):
+        kind = _SCRIPT[qp]
+        calls.append((qp, len(g) == P))
         if len(g) == P:  # the QP as it is
-            return (np.zeros(P), np.zeros(m), np.zeros(P + m, np.int8), 1) if consistent[k] else None
-        d = np.zeros(P + m)
-        d[P:] = 0.0 if consistent[k] else 1e-3  # its elastic form: slack where the rows are inconsistent
-        return d, np.zeros(m), np.zeros(P + 2 * m, np.int8), 1
+            return (np.full(P, 1.0), np.zeros(m), np.zeros(P + m, np.int8), 1) if kind in "CFR" else None
+        if kind in "FG" and fails and sum(c == (qp, False) for c in calls) == 1:
+            raise SolverError("QP (DAQP): expected exit flag 1, got -2")
+        d = np.full(P + m, 2.0)
+        d[P:] = 1e-3 if kind in "IG" else 0.0  # the elastic form: slack where the rows are inconsistent
+        warm.append(None if active is None else int(active[0]))  # the working set it starts from: the QP it came from
+        return d, np.zeros(m), np.full(P + 2 * m, qp, np.int8), 1
 
     for sparse in (False, True):
+        fails = not sparse  # the elastic forms of F and G fail where posed first (a failure elsewhere fails the tick)
         monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 0 if sparse else 10**9)
-        state = SimpleNamespace(solve_qp=solver, solve_sparse=solver if sparse else None)
+        state = SimpleNamespace(solve_qp=solver, solve_sparse=None)  # the elastic forms all dense or all "sparse"
         run = sqp._Run(prob, np.zeros(P), None, st, time.perf_counter() + 60.0, state)
-        first = []
-        for k in range(len(consistent)):
-            n = run.presumed
+        run.keys = ["the rows"]  # one selection: each elastic QP is warm-started from the last one kept
+        first, steps, inconsistent, radius, kept = [], [], [], [], None
+        for qp, kind in enumerate(_SCRIPT):
+            n, calls[:], warm[:] = run.presumed, [], []
+            run.radius = 2.0 * st.sqp_radius if kind == "R" else st.sqp_radius
             x, c = np.zeros(P), np.full(m, -0.01)  # new objects: no QP is a known inconsistent one
-            run.qp(x, np.zeros(P), np.eye(P), c, np.zeros((m, P)), None)
+            d = run.qp(x, np.zeros(P), np.eye(P), c, np.zeros((m, P)), None)[0]
             first.append(run.presumed > n)
+            steps.append(float(d[0]))
+            inconsistent.append(kind in "ING")
+            radius.append(run.radius)
+            if not first[-1]:  # the QP as it is first
+                assert calls[0] == (qp, True)
+            assert all(w == kept for w in warm)  # not from an elastic answer discarded (no slack, posed again)
+            kept = qp if kind in "ING" else kept
         streak = sqp._STREAK
-        expected = [i >= streak and not any(consistent[i - streak:i]) for i in range(len(consistent))]
-        assert first == ([False] * len(consistent) if sparse else expected)
-        assert run.elastic == consistent.count(False)
-        assert run.consistent_elastic == (0 if sparse else sum(f and c for f, c in zip(expected, consistent)))
+        expected = [not sparse and i >= streak and all(inconsistent[i - streak:i]) and radius[i] <= radius[i - 1]
+                    for i in range(len(_SCRIPT))]
+        assert first == expected, "".join("x" if f else "." for f in first) + " " + "".join("x" if f else "." for f in expected)
+        assert any(expected) == (not sparse)
+        # the answer of the QP as it is where that is consistent, the elastic one (2.0) where it is not
+        assert steps == [2.0 if k in "ING" else 1.0 for k in _SCRIPT]
+        assert run.elastic == sum(inconsistent) and run.streak == 0
+        posed = [f and k in "NFGC" for f, k in zip(expected, _SCRIPT)]  # no slack or a failure: posed as it is
+        assert run.posed == sum(posed) and run.elastic_failed == sum(f and k in "FG" for f, k in zip(expected, _SCRIPT))
 
 
 @pytest.mark.parametrize("case", ["two solves", "extension inside a solve", "a stop at the KKT test"])

@@ -26,8 +26,10 @@ in the selected rows ``c`` of Eqs. (23)-(25) (:meth:`MPCProblem.constraints`), t
 with the working set of the previous QP or, on a tick's first QP, with the rows active at the previous tick's answer one
 tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
-replaced by its l1-elastic form (Fletcher's Sl1QP); after ``_STREAK`` inconsistent QPs in a row the next (a dense one)
-is posed in that form first, and posed as it is only where the elastic step has no slack. A step is taken when the l1 merit
+replaced by its l1-elastic form (Fletcher's Sl1QP); after ``_STREAK`` inconsistent QPs in a row the next (a dense
+one) is posed in that form first, and posed as it is where the elastic step has no slack or the elastic form failed
+(D15 of ``paper_notes.md``: the one answer this changes is that of a consistent QP whose multipliers exceed the slack
+weight). A step is taken when the l1 merit
 ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after at most two second-order
 corrections of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
 along it and a row held at its linearized bound ended off it; D12); the radius follows the ratio of the two, and
@@ -73,8 +75,8 @@ _COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per
 # _POOR of it and doubles above _GOOD when the step reached the radius.
 _ACCEPT, _POOR, _GOOD, _SHRINK = 1e-4, 0.25, 0.75, 0.25
 # After this many QPs of a tick found inconsistent in a row, the next is posed in its l1-elastic form first (the
-# paper scenario's tick 1052: 12 inconsistent QPs in a row; at N = 50 an inconsistent QP is mostly followed by a
-# consistent one, where the elastic form posed first after one inconsistent QP had no slack 14 times of 14).
+# paper scenario's tick 1052: 12 inconsistent QPs in a row; at N = 50, where an inconsistent QP was followed by a
+# consistent one 14 times of 14, a rule after one would have posed 14 elastic forms for nothing; D15).
 _STREAK = 2
 _NO_SLACK = 1e-12  # an l1-elastic step whose slacks are all at most this [m, m^2] satisfies the linearized rows
 
@@ -108,9 +110,12 @@ class _Run:
         self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
         self.soc_failed = 0  # corrections the QP solver failed on (the step's own rating stood)
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
-        self.streak = 0  # the tick's last QPs found inconsistent in a row; from _STREAK on, the next is posed elastic
-        self.presumed = 0  # QPs posed in elastic form first; of them, consistent_elastic had no slack (posed again)
-        self.consistent_elastic = 0
+        # the tick's last QPs found inconsistent in a row and the radius of the last: from _STREAK on, the next QP is
+        # posed elastic first in a trust region no larger (a larger box can make the rows' linearization consistent)
+        self.streak, self.streak_radius = 0, 0.0
+        self.presumed = 0  # QPs posed in elastic form first; of them, `posed` then as they are (_elastic_first)
+        self.posed = 0
+        self.elastic_failed = 0  # elastic forms posed first that the QP solver failed on
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
         self.radius = settings.sqp_radius
@@ -136,38 +141,65 @@ class _Run:
 
         A QP about the linearization (``x``, ``c``, ``A``) of an iteration found inconsistent stays so in a trust
         region no larger, so after a rejected step its elastic form is solved directly (counted in ``known``); an
-        inconsistent second-order ``correction`` is not remembered.  Returns ``(d, y, active, lin_violation)``: the
-        step, the row multipliers, the working set (bounds, then rows), and the l1 violation of the rows after it.
+        inconsistent second-order ``correction`` is not remembered.  After ``_STREAK`` QPs of the tick (corrections
+        included) found inconsistent in a row, a QP whose elastic form is dense goes to that form first
+        (:meth:`_elastic_first`).  Returns ``(d, y, active, lin_violation)``: the step, the row multipliers, the
+        working set (bounds, then rows), and the l1 violation of the rows after it.
         """
         P, m = len(x), len(c)
         lo = np.maximum(-self.ub - x, -self.radius)
         hi = np.minimum(self.ub - x, self.radius)
         k = self.inconsistent
-        presumed = False
         if k is not None and k[0] is x and k[1] is c and k[2] is A and self.radius <= k[3]:
-            self.known, res = self.known + 1, None
-        elif self.streak >= _STREAK and not self._sparse_elastic(P, m):
-            self.presumed, res, presumed = self.presumed + 1, None, True
+            self.known += 1
+            res = self._inconsistent(x, g, B, c, A, lo, hi, True, None)  # remembered already
+        elif self.streak >= _STREAK and self.radius <= self.streak_radius and P + 2 * m < ELASTIC_SPARSE_MIN:
+            res = self._elastic_first(x, g, B, c, A, lo, hi, active, correction)
         else:
             res = self._solve(B, g, A, -c, lo, hi, active)
-            if res is None and not correction:
-                self.inconsistent = (x, c, A, self.radius)
-        if res is None:
-            res = self._elastic(g, B, c, A, lo, hi)
-            self.streak += 1
-            if presumed and float(res[0][P:].max(initial=0.0)) <= _NO_SLACK:
-                # no slack: the QP is likely consistent after all; posed as such, it gives the answer it gives without
-                # the elastic form first (not an elastic step, with its merit weight and stopping test)
-                regular = self._solve(B, g, A, -c, lo, hi, active)
-                if regular is not None:
-                    self.elastic, self.consistent_elastic = self.elastic - 1, self.consistent_elastic + 1
-                    self.streak, self.qp_iter, res = 0, self.qp_iter + res[3], regular
-        else:
-            self.streak = 0
+            res = self._consistent(res) if res is not None else self._inconsistent(x, g, B, c, A, lo, hi, correction,
+                                                                                     None)
         d, y, act, it = res
         self.qp_iter += it
         d = d[:P]
         return d, y[:m], np.concatenate([act[:P], act[len(act) - m:]]).astype(np.int8), _violation1(c + A @ d)
+
+    def _consistent(self, res):
+        """A QP solved as it is: the run of inconsistent ones ends."""
+        self.streak = 0
+        return res
+
+    def _inconsistent(self, x, g, B, c, A, lo, hi, correction, res):
+        """A QP found inconsistent: remembered (unless a ``correction``), counted in the run, and answered by its
+        elastic form, ``res`` where that was solved already."""
+        if not correction:
+            self.inconsistent = (x, c, A, self.radius)
+        self.streak, self.streak_radius = self.streak + 1, self.radius
+        return self._elastic(g, B, c, A, lo, hi) if res is None else res
+
+    def _elastic_first(self, x, g, B, c, A, lo, hi, active, correction):
+        """The l1-elastic form of a QP first (``elastic_first``), then the QP as it is where that form has no slack
+        (every slack at most ``_NO_SLACK``) or its solver failed (``elastic_first_posed``): posed as it is, a
+        consistent QP gives the answer, merit weight and stopping test it gives without the rule.  Where the elastic
+        form has slack the QP is taken as inconsistent; it may be consistent with multipliers above the slack
+        weight, the one case the rule changes an answer (``paper_notes.md`` D15)."""
+        P = len(g)
+        self.presumed += 1
+        warm = self.elastic_active, self.elastic_keys
+        try:
+            res = self._elastic(g, B, c, A, lo, hi)
+        except SolverError:
+            self.elastic, self.elastic_failed, res = self.elastic - 1, self.elastic_failed + 1, None
+        if res is not None and float(res[0][P:].max(initial=0.0)) > _NO_SLACK:
+            return self._inconsistent(x, g, B, c, A, lo, hi, correction, res)
+        self.posed += 1
+        regular = self._solve(B, g, A, -c, lo, hi, active)
+        if regular is None:  # inconsistent after all (its elastic step kept, or solved again after a failure)
+            return self._inconsistent(x, g, B, c, A, lo, hi, correction, res)
+        if res is not None:  # the elastic solve discarded: not counted, and no warm start for the next one
+            self.elastic, self.qp_iter = self.elastic - 1, self.qp_iter + res[3]
+            self.elastic_active, self.elastic_keys = warm
+        return self._consistent(regular)
 
     def _solve(self, B, g, A, lo_A, lo, hi, active):
         """The tick's QP solver, or PIQP's sparse one for a QP of at least :data:`SPARSE_QP_MIN` gains."""
@@ -185,10 +217,6 @@ class _Run:
             self.sparse_failed += 1
             return dense()
 
-    def _sparse_elastic(self, P, m):
-        """The l1-elastic QP of ``P`` gains and ``m`` rows goes to PIQP's sparse solver (:data:`ELASTIC_SPARSE_MIN`)."""
-        return self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN
-
     def _elastic(self, g, B, c, A, lo, hi):
         """``min 0.5 d'Bd + g'd + nu_e sum(s)``, ``c + A d + s >= 0``, ``s >= 0`` (Fletcher's Sl1QP subproblem)."""
         P, m = len(g), len(c)
@@ -200,7 +228,7 @@ class _Run:
             warm = self.elastic_active if self.elastic_keys is self.keys and self.keys is not None else None
             return self.state.solve_qp(*elastic_form(g, B, c, A, lo, hi, nu), warm)
 
-        if self._sparse_elastic(P, m):
+        if self.state.solve_sparse is not None and P + 2 * m >= ELASTIC_SPARSE_MIN:
             res = self._sparse_first((*elastic_form(g, B, c, A, lo, hi, nu, sparse_form=True), None), dense)
         else:
             res = dense()
@@ -378,11 +406,13 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     budget_end : float
         ``time.perf_counter()`` deadline [s].
     info : dict
-        Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (of which ``elastic_known``
-        without posing the inconsistent QP again), ``extended`` (of which ``withdrawn`` withdrew the step that
-        found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed on), ``models``,
-        ``radius``, ``sparse_failed``, ``elastic_first`` (QPs posed in elastic form first; ``consistent_elastic`` of
-        them without slack, then posed as they are) and any message.
+        Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (QPs answered by their l1-elastic
+        form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
+        whose elastic step had slack), ``extended`` (of which ``withdrawn`` withdrew the step that found the rows),
+        ``soc`` (corrections; ``soc_failed`` of them the QP solver failed on), ``models``, ``radius``,
+        ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first; ``elastic_first_posed`` of them
+        then posed as they are, ``elastic_first_failed`` of those after the QP solver failed on the elastic form)
+        and any message.
     state : SQPState, optional
         Carried across ticks by the controller (a fresh one when left out).
 
@@ -416,5 +446,5 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
                 extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
                 sparse_failed=run.sparse_failed, withdrawn=run.withdrawn, soc_failed=run.soc_failed,
-                elastic_first=run.presumed, consistent_elastic=run.consistent_elastic)
+                elastic_first=run.presumed, elastic_first_posed=run.posed, elastic_first_failed=run.elastic_failed)
     return status, run.x
