@@ -598,8 +598,9 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
 
     for sparse in (False, True):
         fails = not sparse  # the elastic forms of F and G fail where posed first (a failure elsewhere fails the tick)
-        monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 0 if sparse else 10**9)
-        state = SimpleNamespace(solve_qp=solver, solve_sparse=None)  # the elastic forms all dense or all "sparse"
+        # at the size limit: the elastic forms (P + 2m variables and rows) all dense, or all at the sparse solver's size
+        monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", P + 2 * m + (0 if sparse else 1))
+        state = SimpleNamespace(solve_qp=solver, solve_sparse=None)
         run = sqp._Run(prob, np.zeros(P), None, st, time.perf_counter() + 60.0, state)
         run.keys = ["the rows"]  # one selection: each elastic QP is warm-started from the last one kept
         first, steps, inconsistent, radius, kept = [], [], [], [], None
@@ -619,7 +620,8 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
         streak = sqp._STREAK
         expected = [not sparse and i >= streak and all(inconsistent[i - streak:i]) and radius[i] <= radius[i - 1]
                     for i in range(len(_SCRIPT))]
-        assert first == expected, "".join("x" if f else "." for f in first) + " " + "".join("x" if f else "." for f in expected)
+        marks = ["".join("x" if f else "." for f in flags) for flags in (first, expected)]
+        assert first == expected, " against ".join(marks)
         assert any(expected) == (not sparse)
         # the answer of the QP as it is where that is consistent, the elastic one (2.0) where it is not
         assert steps == [2.0 if k in "ING" else 1.0 for k in _SCRIPT]
