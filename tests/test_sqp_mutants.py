@@ -521,12 +521,13 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
 
 # Besides _COUNTS: ticks with QPs known to be inconsistent (elastic_known > 0), and the two where, before the
 # trust-region condition of the rule, an elastic form posed first had slack although its QP was consistent (seed 4,
-# multipliers 1719 against a slack weight of 1000) or failed in DAQP (seed 8, after one inconsistent QP).
+# multipliers 1719 against a slack weight of 1000) or, with the rule at 0, failed in DAQP on the tick's first QP
+# (seed 8); now the condition keeps both from the elastic form first at streak 1 and 2.
 _FIRST_CASES = {**{k: v[:3] for k, v in _COUNTS.items()},
                 "known, from the hold start": (6, dict(gain_bound=2.0), "hold"),
                 "known, from zero": (0, dict(gain_bound=1.0), "zero"),
                 "consistent with slack": (4, dict(sqp_radius=0.05), "zero"),
-                "elastic form failing": (8, dict(), "zero")}
+                "elastic form failing": (8, dict(), "zero")}  # its first QP's, with a rule at 0 and no radius test
 
 
 @pytest.mark.parametrize("case", list(_FIRST_CASES))
@@ -534,7 +535,8 @@ _FIRST_CASES = {**{k: v[:3] for k, v in _COUNTS.items()},
 def test_elastic_form_first_gives_the_answer_of_posing_every_qp(monkeypatch, case, streak):
     """After ``_STREAK`` inconsistent QPs in a row, in a trust region no larger, the next QP is posed in its
     l1-elastic form first: the tick ends where it ends when every QP is posed as it is first (the same iterates,
-    counts, including the known inconsistent QPs, and radius), with ``elastic_first`` fewer QPs posed as they are
+    counts and radius; fewer QPs known inconsistent, since one taken as inconsistent from its elastic form is not
+    remembered), with ``elastic_first`` fewer QPs posed as they are
     (none posed again after an elastic form without slack, unless the rule is lowered to ``streak = 0``, where the
     elastic form goes first more often, with the same answer).  Two cases failed before the trust-region condition
     (``_FIRST_CASES``)."""
@@ -550,8 +552,11 @@ def test_elastic_form_first_gives_the_answer_of_posing_every_qp(monkeypatch, cas
     (s0, x0_, i0, r0, _), (s1, x1, i1, r1, _) = runs["every QP posed"], runs["elastic first"]
     assert i0["elastic_first"] == i0["elastic_first_posed"] == 0
     assert s1 == s0 is None and np.array_equal(x1, x0_) and i1["radius"] == i0["radius"]
-    keys = ("nit", "soc", "elastic", "elastic_known", "models", "n_eval_sqp", "extended")
+    keys = ("nit", "soc", "elastic", "models", "n_eval_sqp", "extended")
     assert {k: i1[k] for k in keys} == {k: i0[k] for k in keys}
+    # a QP taken as inconsistent from its elastic form first is not remembered (no solver found it so): the next one
+    # about the same linearization goes through the rule again instead of being a known one
+    assert i1["elastic_known"] <= i0["elastic_known"]
     assert i1["elastic_first_failed"] == 0 and (streak == 0 or i1["elastic_first_posed"] == 0)
     assert i1["qp_iter"] == sum(call[1][3] for call in r1.solver_calls if call[1] is not None)  # every QP solved
     # posed in elastic form first: exactly the QPs (other than the known inconsistent ones) after ``streak``
@@ -560,18 +565,21 @@ def test_elastic_form_first_gives_the_answer_of_posing_every_qp(monkeypatch, cas
     last = [max([q["radius"] for q in qps[:i] if q["elastic"]][-1:], default=0.0) for i in range(len(qps))]
     assert [e["first"] for e in qps] == [not e["known"] and i >= streak and all(q["elastic"] for q in qps[i - streak:i])
                                         and e["radius"] <= last[i] for i, e in enumerate(qps)]
-    # one call saved per elastic form with slack, one more made per form without (posed again: consistent here)
-    assert len(r0.solver_calls) - len(r1.solver_calls) == i1["elastic_first"] - 2 * i1["elastic_first_posed"]
+    # one call saved per elastic form posed first with slack (but for the QPs known inconsistent without the rule,
+    # which were not posed either), one more made per form without slack (posed again: consistent here)
+    saved = i1["elastic_first"] - (i0["elastic_known"] - i1["elastic_known"]) - 2 * i1["elastic_first_posed"]
+    assert len(r0.solver_calls) - len(r1.solver_calls) == saved
     if case in ("small gain bound", "corrections") or case.startswith("known"):  # inconsistent QPs in a row
         assert i1["elastic_first"] > 0
-    if case.startswith("known"):
-        assert i1["elastic_known"] > 0
+    if case.startswith("known"):  # QPs known inconsistent without the rule
+        assert i0["elastic_known"] > 0
 
 
 # Scripted QPs of test_elastic_form_first_...: C consistent; I inconsistent (its elastic form has slack); N consistent
 # in its elastic form (no slack) but reported infeasible as it is; F its elastic form failing once, then consistent
-# as it is; G the same, then inconsistent; R consistent, in a trust region twice as large (then back).
-_SCRIPT = "ICIIICIIICCIIIRIIINICCIIFIIGIIIC"
+# as it is; G the same, then inconsistent; R consistent, in a trust region twice as large (then back); W inconsistent
+# in one twice as large; M consistent in one 1.5 times as large.
+_SCRIPT = "ICIIICIIICCIIIRIIINICCIIFIIGIIICWIIMIIIC"
 
 
 def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monkeypatch):
@@ -588,11 +596,11 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
         kind = _SCRIPT[qp]
         calls.append((qp, len(g) == P))
         if len(g) == P:  # the QP as it is
-            return (np.full(P, 1.0), np.zeros(m), np.zeros(P + m, np.int8), 1) if kind in "CFR" else None
+            return (np.full(P, 1.0), np.zeros(m), np.zeros(P + m, np.int8), 1) if kind in "CFRM" else None
         if kind in "FG" and fails and sum(c == (qp, False) for c in calls) == 1:
             raise SolverError("QP (DAQP): expected exit flag 1, got -2")
         d = np.full(P + m, 2.0)
-        d[P:] = 1e-3 if kind in "IG" else 0.0  # the elastic form: slack where the rows are inconsistent
+        d[P:] = 1e-3 if kind in "IGW" else 0.0  # the elastic form: slack where the rows are inconsistent
         warm.append(None if active is None else int(active[0]))  # the working set it starts from: the QP it came from
         return d, np.zeros(m), np.full(P + 2 * m, qp, np.int8), 1
 
@@ -606,17 +614,17 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
         first, steps, inconsistent, radius, kept = [], [], [], [], None
         for qp, kind in enumerate(_SCRIPT):
             n, calls[:], warm[:] = run.presumed, [], []
-            run.radius = 2.0 * st.sqp_radius if kind == "R" else st.sqp_radius
+            run.radius = st.sqp_radius * {"R": 2.0, "W": 2.0, "M": 1.5}.get(kind, 1.0)
             x, c = np.zeros(P), np.full(m, -0.01)  # new objects: no QP is a known inconsistent one
             d = run.qp(x, np.zeros(P), np.eye(P), c, np.zeros((m, P)), None)[0]
             first.append(run.presumed > n)
             steps.append(float(d[0]))
-            inconsistent.append(kind in "ING")
+            inconsistent.append(kind in "INGW")
             radius.append(run.radius)
             if not first[-1]:  # the QP as it is first
                 assert calls[0] == (qp, True)
             assert all(w == kept for w in warm)  # not from an elastic answer discarded (no slack, posed again)
-            kept = qp if kind in "ING" else kept
+            kept = qp if kind in "INGW" else kept
         streak = sqp._STREAK
         expected = [not sparse and i >= streak and all(inconsistent[i - streak:i]) and radius[i] <= radius[i - 1]
                     for i in range(len(_SCRIPT))]
@@ -624,10 +632,60 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
         assert first == expected, " against ".join(marks)
         assert any(expected) == (not sparse)
         # the answer of the QP as it is where that is consistent, the elastic one (2.0) where it is not
-        assert steps == [2.0 if k in "ING" else 1.0 for k in _SCRIPT]
+        assert steps == [2.0 if k in "INGW" else 1.0 for k in _SCRIPT]
         assert run.elastic == sum(inconsistent) and run.streak == 0
         posed = [f and k in "NFGC" for f, k in zip(expected, _SCRIPT)]  # no slack or a failure: posed as it is
         assert run.posed == sum(posed) and run.elastic_failed == sum(f and k in "FG" for f, k in zip(expected, _SCRIPT))
+
+
+def test_an_elastic_form_first_neither_marks_its_qp_inconsistent_nor_stays_counted_when_the_qp_fails():
+    """A QP taken as inconsistent from its elastic form first (slack) is not remembered as known inconsistent: the
+    next QP about the same linearization, in a smaller region, whose elastic form has no slack, gets the answer of the
+    QP as it is.  And where the QP as it is makes the solver fail after an elastic form without slack, the failure
+    goes on as without the rule, the discarded form neither counted in ``elastic`` nor left as a warm start, its
+    iterations in ``qp_iter``."""
+    prob, st = _problem(0), _settings()
+    P, m = prob.pred.P, 3
+    script = {}  # QP number -> (slack of its elastic form, the QP as it is: "ok", None or "raise")
+
+    def solver(B, g, A, lo_A, lo, hi, active):
+        slack, as_it_is = script[k]
+        if len(g) == P:
+            if as_it_is == "raise":
+                raise SolverError("QP (DAQP): expected exit flag 1, got -2")
+            return None if as_it_is is None else (np.full(P, 1.0), np.zeros(m), np.zeros(P + m, np.int8), 1)
+        d = np.full(P + m, 2.0)
+        d[P:] = slack
+        return d, np.zeros(m), np.full(P + 2 * m, k, np.int8), 5
+
+    monkeypatch = pytest.MonkeyPatch()
+    monkeypatch.setattr(sqp, "ELASTIC_SPARSE_MIN", 10**9)
+    try:
+        for failing in (False, True):
+            run = sqp._Run(prob, np.zeros(P), None, st, time.perf_counter() + 60.0, SimpleNamespace(solve_qp=solver,
+                                                                                                   solve_sparse=None))
+            run.keys = ["the rows"]
+            x, c, A = np.zeros(P), np.full(m, -0.01), np.zeros((m, P))
+            script.update({0: (1e-3, None), 1: (1e-3, None), 3: (1e-3, "ok")})  # two inconsistent, then slack
+            for k in range(2):
+                run.qp(np.zeros(P), np.zeros(P), np.eye(P), np.full(m, -0.01), np.zeros((m, P)), None)
+            k = 3
+            run.qp(x, np.zeros(P), np.eye(P), c, A, None)  # posed elastic first, taken as inconsistent: slack
+            assert run.presumed == 1 and run.posed == 0
+            assert run.inconsistent is not None and run.inconsistent[0] is not x  # not remembered: QP 1 is
+            script[4] = (0.0, "raise" if failing else "ok")
+            k, run.radius = 4, 0.25 * run.radius  # the same linearization, a smaller region, no slack
+            elastic, qp_iter, warm = run.elastic, run.qp_iter, run.elastic_active
+            if failing:
+                with pytest.raises(SolverError):
+                    run.qp(x, np.zeros(P), np.eye(P), c, A, None)
+                assert run.elastic == elastic and run.qp_iter == qp_iter + 5 and run.elastic_active is warm
+            else:
+                d = run.qp(x, np.zeros(P), np.eye(P), c, A, None)[0]
+                assert run.known == 0 and run.posed == 1 and float(d[0]) == 1.0  # the QP's own answer
+                assert run.elastic == elastic and run.qp_iter == qp_iter + 5 + 1 and run.elastic_active is warm
+    finally:
+        monkeypatch.undo()
 
 
 @pytest.mark.parametrize("case", ["two solves", "extension inside a solve", "a stop at the KKT test"])

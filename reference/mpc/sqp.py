@@ -27,9 +27,9 @@ with the working set of the previous QP or, on a tick's first QP, with the rows 
 tick later (:class:`SQPState`); a QP of many gains (:data:`SPARSE_QP_MIN`) and a large elastic QP
 (:data:`ELASTIC_SPARSE_MIN`) go to PIQP's sparse solver (:mod:`reference.mpc.qp`). An inconsistent linearization is
 replaced by its l1-elastic form (Fletcher's Sl1QP); after ``_STREAK`` inconsistent QPs in a row the next (a dense
-one) is posed in that form first, and posed as it is where the elastic step has no slack or the elastic form failed
-(D15 of ``paper_notes.md``: the one answer this changes is that of a consistent QP whose multipliers exceed the slack
-weight). A step is taken when the l1 merit
+one, in a trust region no larger) is posed in that form first, and posed as it is where the elastic step has no slack
+or the elastic form failed (D15 of ``paper_notes.md``: the one answer this changes is that of a consistent QP whose
+multipliers exceed the slack weight). A step is taken when the l1 merit
 ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after at most two second-order
 corrections of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
 along it and a row held at its linearized bound ended off it; D12); the radius follows the ratio of the two, and
@@ -75,8 +75,7 @@ _COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per
 # _POOR of it and doubles above _GOOD when the step reached the radius.
 _ACCEPT, _POOR, _GOOD, _SHRINK = 1e-4, 0.25, 0.75, 0.25
 # After this many QPs of a tick found inconsistent in a row, the next is posed in its l1-elastic form first (the
-# paper scenario's tick 1052: 12 inconsistent QPs in a row; at N = 50, where an inconsistent QP was followed by a
-# consistent one 14 times of 14, a rule after one would have posed 14 elastic forms for nothing; D15).
+# paper scenario's tick 1052: 12 inconsistent QPs in a row; D15).
 _STREAK = 2
 _NO_SLACK = 1e-12  # an l1-elastic step whose slacks are all at most this [m, m^2] satisfies the linearized rows
 
@@ -142,9 +141,9 @@ class _Run:
         A QP about the linearization (``x``, ``c``, ``A``) of an iteration found inconsistent stays so in a trust
         region no larger, so after a rejected step its elastic form is solved directly (counted in ``known``); an
         inconsistent second-order ``correction`` is not remembered.  After ``_STREAK`` QPs of the tick (corrections
-        included) found inconsistent in a row, a QP whose elastic form is dense goes to that form first
-        (:meth:`_elastic_first`).  Returns ``(d, y, active, lin_violation)``: the step, the row multipliers, the
-        working set (bounds, then rows), and the l1 violation of the rows after it.
+        included) found inconsistent in a row, a QP in a trust region no larger than the last one's, whose elastic
+        form is dense, goes to that form first (:meth:`_elastic_first`).  Returns ``(d, y, active, lin_violation)``:
+        the step, the row multipliers, the working set (bounds, then rows), and the l1 violation of the rows after it.
         """
         P, m = len(x), len(c)
         lo = np.maximum(-self.ub - x, -self.radius)
@@ -152,13 +151,13 @@ class _Run:
         k = self.inconsistent
         if k is not None and k[0] is x and k[1] is c and k[2] is A and self.radius <= k[3]:
             self.known += 1
-            res = self._inconsistent(x, g, B, c, A, lo, hi, True, None)  # remembered already
+            res = self._inconsistent(x, g, B, c, A, lo, hi, False, None)  # remembered already
         elif self.streak >= _STREAK and self.radius <= self.streak_radius and P + 2 * m < ELASTIC_SPARSE_MIN:
             res = self._elastic_first(x, g, B, c, A, lo, hi, active, correction)
         else:
             res = self._solve(B, g, A, -c, lo, hi, active)
-            res = self._consistent(res) if res is not None else self._inconsistent(x, g, B, c, A, lo, hi, correction,
-                                                                                     None)
+            res = self._consistent(res) if res is not None else self._inconsistent(x, g, B, c, A, lo, hi,
+                                                                                     not correction, None)
         d, y, act, it = res
         self.qp_iter += it
         d = d[:P]
@@ -169,20 +168,21 @@ class _Run:
         self.streak = 0
         return res
 
-    def _inconsistent(self, x, g, B, c, A, lo, hi, correction, res):
-        """A QP found inconsistent: remembered (unless a ``correction``), counted in the run, and answered by its
-        elastic form, ``res`` where that was solved already."""
-        if not correction:
+    def _inconsistent(self, x, g, B, c, A, lo, hi, remember, res):
+        """A QP taken as inconsistent: counted in the run, remembered where ``remember`` (the solver found it so, and
+        it is not a correction), and answered by its elastic form, ``res`` where that was solved already."""
+        if remember:
             self.inconsistent = (x, c, A, self.radius)
         self.streak, self.streak_radius = self.streak + 1, self.radius
         return self._elastic(g, B, c, A, lo, hi) if res is None else res
 
     def _elastic_first(self, x, g, B, c, A, lo, hi, active, correction):
         """The l1-elastic form of a QP first (``elastic_first``), then the QP as it is where that form has no slack
-        (every slack at most ``_NO_SLACK``) or its solver failed (``elastic_first_posed``): posed as it is, a
-        consistent QP gives the answer, merit weight and stopping test it gives without the rule.  Where the elastic
-        form has slack the QP is taken as inconsistent; it may be consistent with multipliers above the slack
-        weight, the one case the rule changes an answer (``paper_notes.md`` D15)."""
+        (every slack at most ``_NO_SLACK``) or the QP solver failed on it (``elastic_first_posed``): posed as it is,
+        a consistent QP gives the answer, merit weight and stopping test it gives without the rule.  Where the
+        elastic form has slack the QP is taken as inconsistent, but not remembered (no solver found it so): it may
+        be consistent with multipliers above the slack weight, the one case the rule changes an answer
+        (``paper_notes.md`` D15)."""
         P = len(g)
         self.presumed += 1
         warm = self.elastic_active, self.elastic_keys
@@ -191,14 +191,22 @@ class _Run:
         except SolverError:
             self.elastic, self.elastic_failed, res = self.elastic - 1, self.elastic_failed + 1, None
         if res is not None and float(res[0][P:].max(initial=0.0)) > _NO_SLACK:
-            return self._inconsistent(x, g, B, c, A, lo, hi, correction, res)
+            return self._inconsistent(x, g, B, c, A, lo, hi, False, res)
         self.posed += 1
-        regular = self._solve(B, g, A, -c, lo, hi, active)
+
+        def discard():  # the elastic solve not used: not counted, and no warm start for the next one
+            if res is not None:
+                self.elastic, self.qp_iter = self.elastic - 1, self.qp_iter + res[3]
+                self.elastic_active, self.elastic_keys = warm
+
+        try:
+            regular = self._solve(B, g, A, -c, lo, hi, active)
+        except SolverError:  # as without the rule, where the QP as it is was posed first
+            discard()
+            raise
         if regular is None:  # inconsistent after all (its elastic step kept, or solved again after a failure)
-            return self._inconsistent(x, g, B, c, A, lo, hi, correction, res)
-        if res is not None:  # the elastic solve discarded: not counted, and no warm start for the next one
-            self.elastic, self.qp_iter = self.elastic - 1, self.qp_iter + res[3]
-            self.elastic_active, self.elastic_keys = warm
+            return self._inconsistent(x, g, B, c, A, lo, hi, not correction, res)
+        discard()
         return self._consistent(regular)
 
     def _solve(self, B, g, A, lo_A, lo, hi, active):
@@ -408,7 +416,7 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (QPs answered by their l1-elastic
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
-        whose elastic step had slack), ``extended`` (of which ``withdrawn`` withdrew the step that found the rows),
+        whose elastic step had slack or whose QP was infeasible as it is), ``extended`` (of which ``withdrawn`` withdrew the step that found the rows),
         ``soc`` (corrections; ``soc_failed`` of them the QP solver failed on), ``models``, ``radius``,
         ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first; ``elastic_first_posed`` of them
         then posed as they are, ``elastic_first_failed`` of those after the QP solver failed on the elastic form)
