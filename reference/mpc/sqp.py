@@ -416,8 +416,9 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (QPs answered by their l1-elastic
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
-        whose elastic step had slack or whose QP was infeasible as it is), ``extended`` (of which ``withdrawn`` withdrew the step that found the rows),
-        ``soc`` (corrections; ``soc_failed`` of them the QP solver failed on), ``models``, ``radius``,
+        whose elastic step had slack or whose QP was infeasible as it is), ``extended`` (of which ``withdrawn``
+        withdrew the step that found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed
+        on), ``models``, ``radius``,
         ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first; ``elastic_first_posed`` of them
         then posed as they are, ``elastic_first_failed`` of those after the QP solver failed on the elastic form)
         and any message.
