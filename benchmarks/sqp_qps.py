@@ -37,11 +37,17 @@ def _proxsuite_adapter(proxsuite):
             if r.info.status == proxsuite.proxqp.PROXQP_PRIMAL_INFEASIBLE:
                 return None
             raise SolverError(f"QP (ProxSuite): expected status solved, got {r.info.status}")
-        z = np.asarray(r.z)  # rows, then the box; negative at a lower side
-        return np.asarray(r.x), np.maximum(-z[:m], 0.0), np.r_[sqp._working_set(-z[m:], z[m:], 1e-9),
-                                                                sqp._working_set(-z[:m], z[:m], 1e-9)], int(r.info.iter)
+        return _answer(r.x, r.z, m, r.info.iter)  # duals: rows, then the box
 
     return solve
+
+
+def _answer(x, duals, m, iterations):
+    """The QP contract's ``(d, y, active, iterations)`` from a solver's step and its duals of the ``m`` rows, then of
+    the bounds, negative at a lower side (ProxSuite's ``z``, OSQP's ``y``)."""
+    z = np.asarray(duals)
+    return (np.asarray(x), np.maximum(-z[:m], 0.0),
+            np.r_[sqp._working_set(-z[m:], z[m:], 1e-9), sqp._working_set(-z[:m], z[:m], 1e-9)], int(iterations))
 
 
 def _osqp_adapter(osqp):
@@ -57,9 +63,7 @@ def _osqp_adapter(osqp):
             return None
         if r.info.status_val not in (1, 2):
             raise SolverError(f"QP (OSQP): expected status solved, got {r.info.status}")
-        z = np.asarray(r.y)  # rows, then the bounds; negative at a lower side
-        return np.asarray(r.x), np.maximum(-z[:m], 0.0), np.r_[sqp._working_set(-z[m:], z[m:], 1e-9),
-                                                                sqp._working_set(-z[:m], z[:m], 1e-9)], int(r.info.iter)
+        return _answer(r.x, r.y, m, r.info.iter)  # duals: rows, then the bounds
 
     return solve
 

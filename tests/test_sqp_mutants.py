@@ -408,14 +408,14 @@ class _Recorder:
 
         def qp(run, x, g, B, c, A, active, **kw):
             radius, soc, self.keys, n_elastic = run.radius, run.soc, list(run.keys), run.elastic
-            n_first, n_known = run.presumed, run.known
+            n_first, n_known = run.elastic_first, run.known
             out = real_qp(run, x, g, B, c, A, active, **kw)
             self.events.append(dict(kind="qp", correction=kw.get("correction", False), x=x.copy(), c=c.copy(),
                                     A=A.copy(), d=out[0].copy(),
                                     y=out[1].copy(), lin_viol=out[3], radius=radius, soc=soc, keys=self.keys,
                                     active=None if active is None else active.copy(), act=out[2].copy(),
                                     elastic=run.elastic > n_elastic, slack_weight=run.st.sqp_elastic,
-                                    first=run.presumed > n_first, known=run.known > n_known))
+                                    first=run.elastic_first > n_first, known=run.known > n_known))
             return out
 
         def trial(run, x, d, J, viol, predicted):
@@ -499,11 +499,11 @@ def test_info_counts_every_qp_model_and_evaluation_of_the_tick(monkeypatch, case
     inconsistent = sum(call[1] is None for call in as_it_is)
     first, posed = info["elastic_first"], info["elastic_first_posed"]  # elastic form first; then posed as it is
     assert info["elastic"] == inconsistent + info["elastic_known"] + first - posed == run.elastic
-    assert info["elastic_known"] == run.known and first == run.presumed and posed == run.posed
-    assert info["elastic_first_failed"] == run.elastic_failed == 0
+    assert info["elastic_known"] == run.known and first == run.elastic_first and posed == run.elastic_first_posed
+    assert info["elastic_first_failed"] == run.elastic_first_failed == 0
     assert info["soc_failed"] == run.soc_failed == 0 and info["withdrawn"] == run.withdrawn  # no QP solver failed
     assert (len(as_it_is) == info["nit"] - 5 + info["soc"] - info["elastic_known"] - first + posed
-            == run.iters + run.soc - run.known - run.presumed + run.posed)
+            == run.iters + run.soc - run.known - run.elastic_first + run.elastic_first_posed)
     assert len(rec.solver_calls) - len(as_it_is) >= info["elastic"]  # every elastic answer from a solve
     assert len(rec.of("qp")) == run.iters + run.soc
     assert info["qp_iter"] == sum(call[1][3] for call in rec.solver_calls if call[1] is not None)
@@ -613,11 +613,11 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
         run.keys = ["the rows"]  # one selection: each elastic QP is warm-started from the last one kept
         first, steps, inconsistent, radius, kept = [], [], [], [], None
         for qp, kind in enumerate(_SCRIPT):
-            n, calls[:], warm[:] = run.presumed, [], []
+            n, calls[:], warm[:] = run.elastic_first, [], []
             run.radius = st.sqp_radius * {"R": 2.0, "W": 2.0, "M": 1.5}.get(kind, 1.0)
             x, c = np.zeros(P), np.full(m, -0.01)  # new objects: no QP is a known inconsistent one
             d = run.qp(x, np.zeros(P), np.eye(P), c, np.zeros((m, P)), None)[0]
-            first.append(run.presumed > n)
+            first.append(run.elastic_first > n)
             steps.append(float(d[0]))
             inconsistent.append(kind in "INGW")
             radius.append(run.radius)
@@ -635,7 +635,8 @@ def test_elastic_form_first_exactly_after_streak_inconsistent_qps_in_a_row(monke
         assert steps == [2.0 if k in "INGW" else 1.0 for k in _SCRIPT]
         assert run.elastic == sum(inconsistent) and run.streak == 0
         posed = [f and k in "NFGC" for f, k in zip(expected, _SCRIPT)]  # no slack or a failure: posed as it is
-        assert run.posed == sum(posed) and run.elastic_failed == sum(f and k in "FG" for f, k in zip(expected, _SCRIPT))
+        assert run.elastic_first_posed == sum(posed)
+        assert run.elastic_first_failed == sum(f and k in "FG" for f, k in zip(expected, _SCRIPT))
 
 
 def test_an_elastic_form_first_neither_marks_its_qp_inconsistent_nor_stays_counted_when_the_qp_fails():
@@ -671,7 +672,7 @@ def test_an_elastic_form_first_neither_marks_its_qp_inconsistent_nor_stays_count
                 run.qp(np.zeros(P), np.zeros(P), np.eye(P), np.full(m, -0.01), np.zeros((m, P)), None)
             k = 3
             run.qp(x, np.zeros(P), np.eye(P), c, A, None)  # posed elastic first, taken as inconsistent: slack
-            assert run.presumed == 1 and run.posed == 0
+            assert run.elastic_first == 1 and run.elastic_first_posed == 0
             assert run.inconsistent is not None and run.inconsistent[0] is not x  # not remembered: QP 1 is
             script[4] = (0.0, "raise" if failing else "ok")
             k, run.radius = 4, 0.25 * run.radius  # the same linearization, a smaller region, no slack
@@ -682,7 +683,7 @@ def test_an_elastic_form_first_neither_marks_its_qp_inconsistent_nor_stays_count
                 assert run.elastic == elastic and run.qp_iter == qp_iter + 5 and run.elastic_active is warm
             else:
                 d = run.qp(x, np.zeros(P), np.eye(P), c, A, None)[0]
-                assert run.known == 0 and run.posed == 1 and float(d[0]) == 1.0  # the QP's own answer
+                assert run.known == 0 and run.elastic_first_posed == 1 and float(d[0]) == 1.0  # the QP's own answer
                 assert run.elastic == elastic and run.qp_iter == qp_iter + 5 + 1 and run.elastic_active is warm
     finally:
         monkeypatch.undo()

@@ -112,9 +112,9 @@ class _Run:
         # the tick's last QPs found inconsistent in a row and the radius of the last: from _STREAK on, the next QP is
         # posed elastic first in a trust region no larger (a larger box can make the rows' linearization consistent)
         self.streak, self.streak_radius = 0, 0.0
-        self.presumed = 0  # QPs posed in elastic form first; of them, `posed` then as they are (_elastic_first)
-        self.posed = 0
-        self.elastic_failed = 0  # elastic forms posed first that the QP solver failed on
+        # QPs posed in their elastic form first; of them, those then posed as they are, and those whose elastic form
+        # the QP solver failed on (_elastic_first; the info keys of the same names)
+        self.elastic_first = self.elastic_first_posed = self.elastic_first_failed = 0
         self.nu = 0.0
         self.ub = settings.gain_bound / prob.scale
         self.radius = settings.sqp_radius
@@ -184,15 +184,15 @@ class _Run:
         be consistent with multipliers above the slack weight, the one case the rule changes an answer
         (``paper_notes.md`` D15)."""
         P = len(g)
-        self.presumed += 1
+        self.elastic_first += 1
         warm = self.elastic_active, self.elastic_keys
         try:
             res = self._elastic(g, B, c, A, lo, hi)
         except SolverError:
-            self.elastic, self.elastic_failed, res = self.elastic - 1, self.elastic_failed + 1, None
+            self.elastic, self.elastic_first_failed, res = self.elastic - 1, self.elastic_first_failed + 1, None
         if res is not None and float(res[0][P:].max(initial=0.0)) > _NO_SLACK:
             return self._inconsistent(x, g, B, c, A, lo, hi, False, res)
-        self.posed += 1
+        self.elastic_first_posed += 1
 
         def discard():  # the elastic solve not used: not counted, and no warm start for the next one
             if res is not None:
@@ -418,10 +418,9 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
         whose elastic step had slack or whose QP was infeasible as it is), ``extended`` (of which ``withdrawn``
         withdrew the step that found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed
-        on), ``models``, ``radius``,
-        ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first; ``elastic_first_posed`` of them
-        then posed as they are, ``elastic_first_failed`` of those after the QP solver failed on the elastic form)
-        and any message.
+        on), ``models``, ``radius``, ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first;
+        ``elastic_first_posed`` of them then posed as they are, ``elastic_first_failed`` of those after the QP
+        solver failed on the elastic form) and any message.
     state : SQPState, optional
         Carried across ticks by the controller (a fresh one when left out).
 
@@ -455,5 +454,5 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
                 extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
                 sparse_failed=run.sparse_failed, withdrawn=run.withdrawn, soc_failed=run.soc_failed,
-                elastic_first=run.presumed, elastic_first_posed=run.posed, elastic_first_failed=run.elastic_failed)
+                **{k: getattr(run, k) for k in ("elastic_first", "elastic_first_posed", "elastic_first_failed")})
     return status, run.x
