@@ -1436,6 +1436,37 @@ def test_a_small_step_rated_more_than_half_off_its_prediction_does_not_end_the_s
     assert status is None and info["nit"] >= 2 and prob.violation(x) == 0.0
 
 
+@pytest.mark.parametrize("rated, ends", [(1.0, True), (0.5, True), (1.5, True), (0.45, False), (1.6, False)])
+def test_a_small_corrected_step_rated_within_half_of_its_prediction_ends_the_solve(monkeypatch, rated, ends):
+    """The penalty-only cost from ``x0 = (0.3, -0.3, 0.3, 0.3)``, radius 0.07 and ``sqp_tol = 0.1``: the first
+    step reaches the radius (so the inside-the-radius rule cannot end the solve) and is small.  Its trial rated
+    0.3 (injected) and taken as having slid off a row (injected), it is corrected (injected: the step itself,
+    rated ``rated``, the best).  A small step whose correction is rated within 0.5 of 1 ends the solve after
+    that QP, as a small plain step so rated does (D16 of ``paper_notes.md``); rated farther off, a second QP
+    follows."""
+    prob = _penalty_only()
+    st = _settings(prune=0.05, sqp_radius=0.07, sqp_tol=0.1)
+    x0 = np.array([0.3, -0.3, 0.3, 0.3])
+    real_trial, corrected = sqp._trial, []
+
+    def trial(run, x, d, J, viol, predicted):
+        out = real_trial(run, x, d, J, viol, predicted)
+        return (0.3, *out[1:]) if not corrected else out
+
+    def correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
+        corrected.append(float(np.abs(d).max()))
+        _, xc, Jc, cc = real_trial(run, x, d, J, viol, predicted)
+        return rated, xc, Jc, cc, d
+
+    monkeypatch.setattr(sqp, "_trial", trial)
+    monkeypatch.setattr(sqp, "_off_bound", lambda *args: True)
+    monkeypatch.setattr(sqp, "_correct", correct)
+    status, x, best, info = _run(prob, x0, st)
+    assert corrected[0] == pytest.approx(0.07, rel=1e-6)  # at the radius
+    assert status is None and prob.violation(x) == 0.0
+    assert (info["nit"] == 1) == ends and info["nit"] >= 1
+
+
 def test_the_selection_is_extended_at_the_first_step_infeasible_beyond_the_selected_rows_violation(monkeypatch):
     """Seed 2 from the hold start with ``prune = 0.03``: the first accepted point whose full-set violation exceeds
     ``feas_tol`` and the largest violation of the selected rows gets its selection extended before the next QP,
