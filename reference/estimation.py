@@ -87,6 +87,7 @@ class DelayedErrors:
         # tau_ca_bar = m delta + eps is a whole number of ticks
         self._slot_lag = model.m + 1
         self._newest = np.full(self.n, -1)  # per robot, the tick of the newest sample (reconstruct)
+        self._kept = [None] * self.n  # per robot, a tick no key of samples[i] is below (reconstruct's clean-up)
 
     def record_sent(self, k, u, link_up, plan=None):
         """Remember the central inputs sent at tick ``k`` (Fig. 2; zero where the link is down, Eq. (11)).
@@ -259,7 +260,6 @@ class DelayedErrors:
         """
         k, n, model = obs.tick, self.n, self.model
         delta = self.delta
-        E_hist = np.zeros((mm + 1, n, 2))
         newest = np.full(n, -1)
         for i in range(n):
             if np.isfinite(obs.t_sample[i]):
@@ -274,27 +274,29 @@ class DelayedErrors:
             self._account_applied(max(lo - model.m - 1, min(self.sent, default=k)), k)
         ticks = np.arange(lo, k + 1)
         qd = desired(ticks)
+        traj = np.zeros((len(ticks), n, 2))
         for i in range(n):
-            s = newest[i]
-            traj = np.zeros((len(ticks), 2))
             # measured values for ticks <= s (hold the oldest known further back)
-            known = self.samples[i]
+            s, known = int(newest[i]), self.samples[i]
             last = known[s] - qd[s - lo, i]
             for idx in range(s - lo, -1, -1):  # backwards from s: older samples, held where missing
-                tk = ticks[idx]
-                if tk in known:
-                    last = known[tk] - qd[idx, i]
-                traj[idx] = last
-            # forward from s to k with the in-flight inputs: e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
-            e = traj[s - lo].copy()
-            for tk in range(s, k):
-                e = self._tick(i, e, tk)
-                traj[tk + 1 - lo] = e
-            E_hist[:, i] = traj[first - lo :]
-        for i in range(n):  # drop samples that can no longer be needed
-            for tk in [t for t in self.samples[i] if t < k - self.keep_ticks]:
-                del self.samples[i][tk]
-        return E_hist
+                got = known.get(lo + idx)
+                if got is not None:
+                    last = got - qd[idx, i]
+                traj[idx, i] = last
+        # forward from each robot's newest sample s to k with the in-flight inputs, every robot at once (the rows of
+        # the robots whose s is later keep their measured values): e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
+        Ad, G0, G1 = model.Ad[:, None], model.G0[:, None], model.G1[:, None]
+        for tk in range(int(newest.min()), k):
+            u0, u1 = self.sent.get(tk - model.m), self.sent.get(tk - model.m - 1)
+            e = Ad * traj[tk - lo] + (G0 * u0 if u0 is not None else 0.0) + (G1 * u1 if u1 is not None else 0.0)
+            rows = newest <= tk
+            traj[tk + 1 - lo] = e if rows.all() else np.where(rows[:, None], e, traj[tk + 1 - lo])
+        cut = k - self.keep_ticks
+        for i in range(n):  # drop samples that can no longer be needed (every sample tick was >= _kept[i], or s)
+            kept = self._kept[i]
+            self._kept[i] = _drop_below(self.samples[i], cut, None if kept is None else min(kept, int(newest[i])))
+        return traj[first - lo :]
 
     def _tick(self, i, e, tk):
         """One tick of robot ``i``'s recursion from tick ``tk`` (Remark 1): ``A_d e + G_0 u[tk-m] + G_1 u[tk-m-1]``."""
@@ -338,3 +340,15 @@ class DelayedErrors:
                 e = math.exp(lam * model.eps) * e + (math.expm1(lam * model.eps) / lam * u_last[i] if u_last is not None else 0.0)
             out[i] = e
         return out
+
+
+def _drop_below(d, cut, lo=None):
+    """Delete the keys of the tick-keyed dict ``d`` below ``cut``, where none is below ``lo`` (``None``: not known);
+    returns ``cut``, the bound for the next call.  By range where that is shorter than ``d``, else by a scan."""
+    if lo is None or cut - lo > len(d):
+        for t in [t for t in d if t < cut]:
+            del d[t]
+    else:
+        for t in range(lo, cut):
+            d.pop(t, None)
+    return cut
