@@ -122,10 +122,11 @@ def _thin(vals, prune, stride, start=0):
     if stride <= 1:
         rows = np.argwhere(near)
     else:
-        t = np.arange(start, len(vals)).reshape((-1,) + (1,) * (vals.ndim - 1))
-        prev = np.concatenate([np.full_like(v[:1], np.inf), v[:-1]])
-        nxt = np.concatenate([v[1:], np.full_like(v[:1], np.inf)])
-        rows = np.argwhere(near & ((t % stride == 0) | ~((v > prev) | (v > nxt))))
+        on_stride = (np.arange(start, len(vals)) % stride == 0).reshape((-1,) + (1,) * (vals.ndim - 1))
+        above = np.zeros(v.shape, bool)  # above a neighbour in time (the missing ones count as larger)
+        np.greater(v[1:], v[:-1], out=above[1:])
+        above[:-1] |= v[:-1] > v[1:]
+        rows = np.argwhere(near & (on_stride | ~above))
     rows[:, 0] += start
     return rows
 
