@@ -24,16 +24,17 @@ def _desired(ticks):
     return np.stack([0.3 * t + 0.01 * np.arange(3), np.arange(3.0) + 0.2 * t], axis=-1)
 
 
-def _oracle(est, k, mm, samples, sent):
-    """Errors at ticks ``k - mm .. k``, robot by robot, tick by tick (``samples[i]``: tick -> position)."""
+def _oracle(est, k, mm, samples, sent, newest):
+    """Errors at ticks ``k - mm .. k``, robot by robot, tick by tick (``samples[i]``: tick -> position;
+    ``newest[i]``: the tick of the sample the observation gives, where the recursion starts)."""
     model = est.model
     out = np.zeros((mm + 1, 3, 2))
     for i in range(3):
-        s = max(samples[i])
+        s = int(newest[i])
         qd = lambda tk: _desired([tk])[0, i]  # noqa: E731
         e = {}
         last = samples[i][s] - qd(s)
-        for tk in range(s, k - mm - 1, -1):
+        for tk in range(s, min(k - mm, s) - 1, -1):
             if tk in samples[i]:
                 last = samples[i][tk] - qd(tk)
             e[tk] = last
@@ -46,25 +47,28 @@ def _oracle(est, k, mm, samples, sent):
 
 
 @given(ages=st.lists(st.lists(st.integers(0, 4), min_size=3, max_size=3), min_size=6, max_size=14),
-       tau=st.sampled_from([0.0, 0.013, 0.025]), seed=st.integers(0, 2**16))
-def test_reconstruct_is_the_recursion_from_each_robots_newest_sample(ages, tau, seed):
-    """Ticks 10, 11, ...: each robot's newest sample is of age at most ``ages[t][i]`` (robots of different ages,
-    a sample repeated while no newer one arrives); the errors returned are the oracle's to the last bit, and the
-    samples kept are those of the last ``keep_ticks`` ticks."""
+       monotone=st.booleans(), short=st.integers(0, 2), tau=st.sampled_from([0.0, 0.013, 0.025]),
+       seed=st.integers(0, 2**16))
+def test_reconstruct_is_the_recursion_from_each_robots_newest_sample(ages, monotone, short, tau, seed):
+    """Ticks 10, 11, ...: each robot's sample of age ``ages[t][i]`` arrives (robots of different ages; with
+    ``monotone`` the observation keeps the newest sample received, repeated while no newer one arrives, else a
+    robot's sample tick may go back); the history asked for is ``short`` ticks shorter than the largest age (the
+    recursion then starts before it).  The errors returned are the oracle's to the last bit, and the samples kept
+    are those of the last ``keep_ticks`` ticks."""
     rng = np.random.default_rng(seed)
     model = zoh_discretize(np.array([-1.0, -1.5, -0.5]), DELTA, tau)
     est = DelayedErrors(model, keep_ticks=5)
     samples, sent, s = [dict() for _ in range(3)], {}, np.full(3, 5)
     for step, row in enumerate(ages):
         k = 10 + step
-        s = np.maximum(s, k - np.asarray(row))  # the newest sample received: its tick never goes back
+        s = np.maximum(s, k - np.asarray(row)) if monotone else k - np.asarray(row)
         q = _desired(s)[np.arange(3), np.arange(3)] + rng.normal(0.0, 0.05, (3, 2))
         obs = Observation(tick=k, t=k * DELTA, t_sample=s * DELTA, q_meas=q, fresh=np.ones(3, bool),
                           link_up=np.ones(3, bool))
         for i in range(3):
             samples[i][int(s[i])] = q[i].copy()
-        mm = int((k - s).max())
-        expected = _oracle(est, k, mm, samples, sent)
+        mm = max(int((k - s).max()) - short, 0)
+        expected = _oracle(est, k, mm, samples, sent, s)
         got = est.reconstruct(obs, mm, _desired)
         np.testing.assert_array_equal(got, expected)
         for i in range(3):  # the oracle's samples, less those that can no longer be needed

@@ -1436,18 +1436,31 @@ def test_a_small_step_rated_more_than_half_off_its_prediction_does_not_end_the_s
     assert status is None and info["nit"] >= 2 and prob.violation(x) == 0.0
 
 
+@pytest.mark.parametrize("small_by", ["length", "decrease"])
+@pytest.mark.parametrize("start_holds", [True, False])
 @pytest.mark.parametrize("rated, ends", [(1.0, True), (0.5, True), (1.5, True), (0.45, False), (1.6, False)])
-def test_a_small_corrected_step_rated_within_half_of_its_prediction_ends_the_solve(monkeypatch, rated, ends):
-    """The penalty-only cost from ``x0 = (0.3, -0.3, 0.3, 0.3)``, radius 0.07 and ``sqp_tol = 0.1``: the first
-    step reaches the radius (so the inside-the-radius rule cannot end the solve) and is small.  Its trial rated
-    0.3 (injected) and taken as having slid off a row (injected), it is corrected (injected: the step itself,
-    rated ``rated``, the best).  A small step whose correction is rated within 0.5 of 1 ends the solve after
-    that QP, as a small plain step so rated does (D16 of ``paper_notes.md``); rated farther off, a second QP
-    follows."""
+def test_a_small_corrected_step_rated_within_half_of_its_prediction_ends_the_solve(monkeypatch, rated, ends,
+                                                                                    start_holds, small_by):
+    """The penalty-only cost from ``x0 = 0.3`` (``sqp_tol = 0.1``: the QP is small by the step's length) or
+    ``x0 = 3`` (``sqp_tol = 0.05``: small by its predicted decrease, about 0.046 of the cost, not by the length) in
+    every gain, radius 0.07: the first step reaches the radius, so the inside-the-radius rule cannot end the solve.
+    Its trial rated 0.3 (injected) and taken as having slid off a row (injected), it is corrected (injected: the
+    step itself, rated ``rated``, the best).  From a start holding its rows, a small step whose correction is rated
+    within 0.5 of 1 ends the solve after that QP, as a small plain step so rated does (D16 of ``paper_notes.md``);
+    rated farther off, a second QP follows.  From a start whose rows are taken as not holding (injected: the merit's
+    prediction is then partly the violation's), a corrected step never ends the solve that way."""
     prob = _penalty_only()
-    st = _settings(prune=0.05, sqp_radius=0.07, sqp_tol=0.1)
-    x0 = np.array([0.3, -0.3, 0.3, 0.3])
-    real_trial, corrected = sqp._trial, []
+    x0, tol = (0.3, 0.1) if small_by == "length" else (3.0, 0.05)
+    st = _settings(prune=0.05, sqp_radius=0.07, sqp_tol=tol)
+    x0 = np.array([x0, -x0, x0, x0])
+    real_trial, real_value, real_holds = sqp._trial, sqp._Run.value, sqp._holds
+    corrected, start_rows = [], []
+
+    def value(run, x):
+        out = real_value(run, x)
+        if not start_rows:
+            start_rows.append(out[1])
+        return out
 
     def trial(run, x, d, J, viol, predicted):
         out = real_trial(run, x, d, J, viol, predicted)
@@ -1458,13 +1471,16 @@ def test_a_small_corrected_step_rated_within_half_of_its_prediction_ends_the_sol
         _, xc, Jc, cc = real_trial(run, x, d, J, viol, predicted)
         return rated, xc, Jc, cc, d
 
+    monkeypatch.setattr(sqp._Run, "value", value)
+    monkeypatch.setattr(sqp, "_holds", lambda run, c: (start_holds or c is not start_rows[0]) and real_holds(run, c))
     monkeypatch.setattr(sqp, "_trial", trial)
     monkeypatch.setattr(sqp, "_off_bound", lambda *args: True)
     monkeypatch.setattr(sqp, "_correct", correct)
     status, x, best, info = _run(prob, x0, st)
     assert corrected[0] == pytest.approx(0.07, rel=1e-6)  # at the radius
+    assert (corrected[0] <= tol) == (small_by == "length")
     assert status is None and prob.violation(x) == 0.0
-    assert (info["nit"] == 1) == ends and info["nit"] >= 1
+    assert (info["nit"] == 1) == (ends and start_holds) and info["nit"] >= 1
 
 
 def test_the_selection_is_extended_at_the_first_step_infeasible_beyond_the_selected_rows_violation(monkeypatch):

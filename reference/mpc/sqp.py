@@ -36,9 +36,9 @@ along it and a row held at its linearized bound ended off it; D12); the radius f
 ``nu`` is at least twice the multipliers of each consistent QP and at least the slack weight after an elastic one.
 The iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below
 ``sqp_tol``, the rows holding); where the rows hold to ``feas_tol`` but their linearization is inconsistent and the
-elastic step raises the cost; right after a feasible step (corrected or not) that was small and as predicted, or
-that ended inside the trust region with the model's error along it at most ``sqp_tol`` of the cost; or after
-``sqp_maxiter`` QPs.
+elastic step raises the cost; right after a feasible step (corrected or not) whose QP was small and which rated as
+predicted, or that ended inside the trust region with the model's error along it at most ``sqp_tol`` of the cost;
+or after ``sqp_maxiter`` QPs.
 Every accepted iterate is re-checked on the full constraint set (the selection is valid near the warm start
 only) and the selection extended where a left-out row is the most violated one (a step that left the full set
 that way from an iterate found inside it is withdrawn, and the QP solved again there with the rows); the best
@@ -272,8 +272,9 @@ def _done(run, ct, predicted, step, ratio, Jt, small):
     """No new model after the step taken (of length ``step``, to rows ``ct``; corrected or not): the rows hold
     there, and either the step ended inside the trust region (at the model's minimizer, or, corrected, at its image
     on the curved rows) with the model's error along it, ``|predicted - actual|``, at most ``sqp_tol`` of the cost,
-    or the iteration's QP was ``small`` (its step or predicted decrease at most ``sqp_tol``) and the step rated
-    within 0.5 of 1: the next step could gain little."""
+    or the iteration's QP was ``small`` (its step ``|d|_inf`` at most ``sqp_tol``, or the absolute value of its
+    predicted decrease of the cost at most ``sqp_tol`` of the cost; for a corrected step, from a point holding its
+    rows) and the step taken rated within 0.5 of 1: the next step could gain little (D16 of ``paper_notes.md``)."""
     return _holds(run, ct) and ((predicted > 0.0 and step < 0.99 * run.radius
                                  and abs(1.0 - ratio) * predicted <= run.st.sqp_tol * Jt)
                                 or (small and abs(ratio - 1.0) <= 0.5))
@@ -361,7 +362,9 @@ def _solve_selected(run, x, info):
             ratio_c, xc, Jc, cc, p = _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct)
             if ratio_c > ratio:
                 ratio, xt, Jt, ct = ratio_c, xc, Jc, cc
-                done = _done(run, ct, predicted, float(np.abs(p).max(initial=0.0)), ratio, Jt, small)
+                # small counts for a corrected step from a point holding its rows only: from one that does not, the
+                # merit's predicted decrease is partly the violation's, and the QP's own decrease says little
+                done = _done(run, ct, predicted, float(np.abs(p).max(initial=0.0)), ratio, Jt, small and _holds(run, c))
         radius = run.radius  # at the step (a withdrawn step leaves it)
         if ratio < _POOR:
             run.radius = _SHRINK * min(step, run.radius)  # a QP solver may overstep the box by its tolerance
