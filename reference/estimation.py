@@ -87,7 +87,6 @@ class DelayedErrors:
         # tau_ca_bar = m delta + eps is a whole number of ticks
         self._slot_lag = model.m + 1
         self._newest = np.full(self.n, -1)  # per robot, the tick of the newest sample (reconstruct)
-        self._kept = [None] * self.n  # per robot, a tick no key of samples[i] is below (reconstruct's clean-up)
 
     def record_sent(self, k, u, link_up, plan=None):
         """Remember the central inputs sent at tick ``k`` (Fig. 2; zero where the link is down, Eq. (11)).
@@ -286,24 +285,21 @@ class DelayedErrors:
                 traj[idx, i] = last
         # forward from each robot's newest sample s to k with the in-flight inputs, every robot at once (the rows of
         # the robots whose s is later keep their measured values): e[j+1] = Ad e[j] + G0 u[j-m] + G1 u[j-m-1]
-        Ad, G0, G1 = model.Ad[:, None], model.G0[:, None], model.G1[:, None]
         for tk in range(int(newest.min()), k):
-            u0, u1 = self.sent.get(tk - model.m), self.sent.get(tk - model.m - 1)
-            e = Ad * traj[tk - lo] + (G0 * u0 if u0 is not None else 0.0) + (G1 * u1 if u1 is not None else 0.0)
+            e = self._tick(traj[tk - lo], tk)
             rows = newest <= tk
             traj[tk + 1 - lo] = e if rows.all() else np.where(rows[:, None], e, traj[tk + 1 - lo])
-        cut = k - self.keep_ticks
-        for i in range(n):  # drop samples that can no longer be needed (every sample tick was >= _kept[i], or s)
-            kept = self._kept[i]
-            self._kept[i] = _drop_below(self.samples[i], cut, None if kept is None else min(kept, int(newest[i])))
+        for known in self.samples:  # drop samples that can no longer be needed
+            _drop_below(known, k - self.keep_ticks)
         return traj[first - lo :]
 
-    def _tick(self, i, e, tk):
-        """One tick of robot ``i``'s recursion from tick ``tk`` (Remark 1): ``A_d e + G_0 u[tk-m] + G_1 u[tk-m-1]``."""
+    def _tick(self, e, tk):
+        """One tick of every robot's recursion from tick ``tk`` (Remark 1): ``A_d e + G_0 u[tk-m] + G_1 u[tk-m-1]``,
+        ``e`` (N, 2) [m], with the inputs sent (none before the first)."""
         model = self.model
-        u0 = self.sent.get(tk - model.m)
-        u1 = self.sent.get(tk - model.m - 1)
-        return model.Ad[i] * e + (model.G0[i] * u0[i] if u0 is not None else 0.0) + (model.G1[i] * u1[i] if u1 is not None else 0.0)
+        u0, u1 = self.sent.get(tk - model.m), self.sent.get(tk - model.m - 1)
+        return (model.Ad[:, None] * e + (model.G0[:, None] * u0 if u0 is not None else 0.0)
+                + (model.G1[:, None] * u1 if u1 is not None else 0.0))
 
     def at_application(self, e_now, k):
         """Errors at ``t_k + tau_ca_bar``, when the input computed at tick ``k`` starts to act (Fig. 2, Eq. (11)).
@@ -330,25 +326,24 @@ class DelayedErrors:
         out = np.array(e_now, float)
         if out.shape != (self.n, 2):
             raise ShapeError(f"e_now: expected shape ({self.n}, 2), got {out.shape}")
-        for i in range(self.n):
-            e = out[i].copy()
-            for tk in range(k, k + model.m):
-                e = self._tick(i, e, tk)
-            if model.eps > 0.0:
-                u_last = self.sent.get(k - 1)
+        for tk in range(k, k + model.m):
+            out = self._tick(out, tk)
+        if model.eps > 0.0:
+            u_last = self.sent.get(k - 1)
+            for i in range(self.n):
                 lam = float(model.lam[i])
-                e = math.exp(lam * model.eps) * e + (math.expm1(lam * model.eps) / lam * u_last[i] if u_last is not None else 0.0)
-            out[i] = e
+                out[i] = math.exp(lam * model.eps) * out[i] + (math.expm1(lam * model.eps) / lam * u_last[i]
+                                                               if u_last is not None else 0.0)
         return out
 
 
-def _drop_below(d, cut, lo=None):
-    """Delete the keys of the tick-keyed dict ``d`` below ``cut``, where none is below ``lo`` (``None``: not known);
-    returns ``cut``, the bound for the next call.  By range where that is shorter than ``d``, else by a scan."""
-    if lo is None or cut - lo > len(d):
+def _drop_below(d, cut):
+    """Delete the keys of the tick-keyed dict ``d`` below ``cut``: by the range of ticks from its smallest key where
+    that is shorter than ``d`` (in a loop, one tick falls out per call), else by a scan."""
+    lo = min(d, default=cut)
+    if cut - lo > len(d):
         for t in [t for t in d if t < cut]:
             del d[t]
     else:
         for t in range(lo, cut):
             d.pop(t, None)
-    return cut

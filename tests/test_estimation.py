@@ -79,14 +79,13 @@ def test_reconstruct_is_the_recursion_from_each_robots_newest_sample(ages, monot
         sent = {t: v for t, v in {**sent, k: u}.items() if t >= k - 5}
 
 
-@given(keys=st.sets(st.integers(-20, 60), max_size=40), cut=st.integers(-30, 70), below=st.integers(0, 15))
-def test_drop_below_keeps_exactly_the_keys_at_or_above_the_cut(keys, cut, below):
-    """By range (``lo`` a true lower bound of the keys) or by a scan (``lo`` unknown, or the range longer than the
-    dict), the keys left are those ``>= cut`` with their values; the bound returned is ``cut``."""
-    for lo in (None, min(keys, default=0) - below):
-        d = {t: t * 2 for t in keys}
-        assert _drop_below(d, cut, lo) == cut
-        assert d == {t: t * 2 for t in keys if t >= cut}
+@given(keys=st.sets(st.integers(-20, 60), max_size=40), cut=st.integers(-30, 70))
+def test_drop_below_keeps_exactly_the_keys_at_or_above_the_cut(keys, cut):
+    """By range (from the smallest key) or by a scan (the range longer than the dict), the keys left are those
+    ``>= cut``, with their values."""
+    d = {t: t * 2 for t in keys}
+    _drop_below(d, cut)
+    assert d == {t: t * 2 for t in keys if t >= cut}
 
 
 def test_a_sample_older_than_the_kept_window_is_used_on_its_tick_and_then_dropped():
@@ -108,10 +107,19 @@ def test_a_sample_older_than_the_kept_window_is_used_on_its_tick_and_then_droppe
     assert sorted(est.samples[2]) == [11, 12, 13] and sorted(est.samples[0]) == [11, 12, 13, 14]
 
 
-def test_drop_below_by_range_leaves_a_key_below_its_lower_bound():
-    """The range clean-up trusts ``lo``: a key below it is not its business (the scan, ``lo = None``, drops it)."""
-    d = {1: "a", 8: "b", 9: "c"}
-    _drop_below(d, 9, 7)  # a range of 2, shorter than the dict
-    assert d == {1: "a", 9: "c"}
-    _drop_below(d, 9, None)
-    assert d == {9: "c"}
+def test_drop_below_takes_the_range_from_the_smallest_key_where_it_is_shorter_than_the_dict(monkeypatch):
+    """Keys 1, 8, 9 and the cut 3: a range of 2 ticks from key 1, no longer than the dict's 3 keys, is popped tick
+    by tick without a scan; the cut 9 (a range of 8) scans the keys instead."""
+    popped = []
+
+    class Spy(dict):
+        def pop(self, key, *default):
+            popped.append(key)
+            return super().pop(key, *default)
+
+    d = Spy({1: "a", 8: "b", 9: "c"})
+    _drop_below(d, 3)
+    assert d == {8: "b", 9: "c"} and popped == [1, 2]
+    d, popped[:] = Spy({1: "a", 8: "b", 9: "c"}), []
+    _drop_below(d, 9)
+    assert d == {9: "c"} and popped == []
