@@ -231,6 +231,53 @@ def test_tick_parts_quick_replays_each_captured_tick_with_the_same_iterations_an
         tick_parts.main(["--ticks", "-2"])
 
 
+def test_worst_ticks_replays_each_solvers_slowest_ticks_interleaved_and_takes_the_fastest(monkeypatch, capsys):
+    """``benchmarks.worst_ticks --quick``: the ticks replayed are the loop's slowest, in rounds that replay every
+    tick of every solver once; each tick's figure is its fastest replay, with the loop's iterations, and the ratio
+    is SLSQP's worst over the SQP's; a replay that does not reproduce the loop's iterations is an error; bad options
+    are a one-line error naming them."""
+    from benchmarks import worst_ticks
+
+    real, order, times = worst_ticks._replay, [], iter(range(1, 10**6))
+
+    def replay(ctrl, state):
+        ms, out = real(ctrl, state)
+        order.append((ctrl.settings.solver, state[1].tick))
+        return float(next(times) % 7), out  # a stand-in time: the fastest replay must be the one taken
+
+    loops, capture = {}, worst_ticks.capture
+
+    def capturing(ticks, solver):
+        got = capture(ticks, solver)
+        loops.setdefault(solver, got[2])  # the first loop of each solver: the one its slowest ticks come from
+        return got
+
+    monkeypatch.setattr(worst_ticks, "_replay", replay)
+    monkeypatch.setattr(worst_ticks, "capture", capturing)
+    rows = worst_ticks.main(["--quick"])
+    out = capsys.readouterr().out
+    for s in ("sqp", "slsqp"):
+        loop = np.asarray(loops[s].solve_time) * 1e3
+        assert len(loop) == 60 and len(rows[s]) == 2
+        assert min(loop[k] for k in rows[s]) >= max(np.delete(loop, list(rows[s])))  # the 2 slowest of the loop
+        assert {k: rows[s][k][1:] for k in rows[s]} == {k: (loop[k], loops[s].info[k]["nit"]) for k in rows[s]}
+    rnd = [(s, k) for s in ("sqp", "slsqp") for k in rows[s]]
+    assert order == rnd * 2  # two rounds, each every tick of every solver once
+    for s in ("sqp", "slsqp"):
+        for k in rows[s]:
+            i = [j for j, o in enumerate(order) if o == (s, k)]
+            assert rows[s][k][0] == min(float((j + 1) % 7) for j in i)
+    assert rows["ratio"] == max(r[0] for r in rows["slsqp"].values()) / max(r[0] for r in rows["sqp"].values())
+    assert "SLSQP / SQP at the worst replayed tick" in out
+    monkeypatch.setattr(worst_ticks, "_replay", lambda ctrl, state: (1.0, type("O", (), {"info": {"nit": -1}})()))
+    with pytest.raises(SystemExit, match="replayed with -1 iterations, the loop took"):
+        worst_ticks.main(["--quick", "--solvers", "sqp"])
+    with pytest.raises(SystemExit, match="--solvers: expected a comma-separated list of sqp, slsqp"):
+        worst_ticks.main(["--solvers", "ipopt"])
+    with pytest.raises(SystemExit, match="--top and --repeats: expected at least 1"):
+        worst_ticks.main(["--top", "0"])
+
+
 def test_lockstep_takes_the_turn_outside_the_collectors_pause_and_restores_the_simulator(monkeypatch):
     """In lockstep each step runs alone inside the simulator's pause of the garbage collector (depth 1: the other
     loop waits for its turn outside it), with the collector off; the simulator's controller call is the real one
