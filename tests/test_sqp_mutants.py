@@ -1483,6 +1483,53 @@ def test_a_small_corrected_step_rated_within_half_of_its_prediction_ends_the_sol
     assert (info["nit"] == 1) == (ends and start_holds) and info["nit"] >= 1
 
 
+def test_slow_restoration_is_a_step_from_broken_rows_that_left_half_their_violation_though_linearized_restored():
+    """``_slow_restoration``: from ``x`` breaking its rows (beyond ``feas_tol``), the step left them more than
+    ``feas_tol`` worse than its linearization (``lin_viol``) and at least half as violated as before (D17)."""
+    run = SimpleNamespace(st=SimpleNamespace(feas_tol=1e-4))
+    c, viol = np.array([-1e-2, 0.5]), 1e-2
+    assert sqp._slow_restoration(run, c, viol, 0.0, np.array([-5e-3, 0.5]))  # half left: slow
+    assert not sqp._slow_restoration(run, c, viol, 0.0, np.array([-4.9e-3, 0.5]))  # more than half restored
+    assert sqp._slow_restoration(run, c, viol, 0.0, np.array([-2e-2, 0.5]))  # worse than before
+    assert not sqp._slow_restoration(run, np.array([-1e-4, 0.5]), 1e-4, 0.0, np.array([-1e-2, 0.5]))  # x holds
+    assert not sqp._slow_restoration(run, c, viol, 5e-3, np.array([-5.1e-3, 0.5]))  # within feas_tol of linearized
+    assert sqp._slow_restoration(run, c, viol, 5e-3, np.array([-5.2e-3, 0.5]))  # beyond it
+    assert not sqp._slow_restoration(run, c, viol, 0.0, np.array([0.0, -0.0]))  # restored
+
+
+@pytest.mark.parametrize("rated, pattern, corrected", [
+    (0.3, [True] * 6, [2, 3, 4, 5, 6]),  # from the second slow step on
+    (0.3, [True, False, True, True, False, True], [4]),  # only a slow step right after a slow one taken
+    (0.8, [True] * 6, []),  # rated at least 0.75: no correction
+])
+def test_a_slow_restoration_right_after_one_taken_is_corrected(monkeypatch, rated, pattern, corrected):
+    """The penalty-only cost from ``x0 = 3`` in every gain, radius 0.07: each step reaches the radius and is
+    taken (its rating ``rated`` injected, at least 1e-4), and none slid off a row (injected).  A step the
+    ``pattern`` marks as a slow restoration (injected ``_slow_restoration``) is corrected where the step taken
+    before it was one too, and rated below 0.75 (D17 of ``paper_notes.md``); the correction injected as rated
+    ``-inf``, the step itself goes on.  ``info["slow_soc"]`` counts them."""
+    prob = _penalty_only()
+    st = _settings(prune=0.05, sqp_radius=0.07, sqp_tol=1e-9, sqp_maxiter=len(pattern))
+    x0 = np.full(4, 3.0)
+    real_trial, it, calls = sqp._trial, [0], []
+
+    def trial(run, x, d, J, viol, predicted):
+        it[0] += 1
+        return (rated, *real_trial(run, x, d, J, viol, predicted)[1:])
+
+    def correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
+        calls.append(it[0])
+        return (-np.inf, None, None, None, None)
+
+    monkeypatch.setattr(sqp, "_trial", trial)
+    monkeypatch.setattr(sqp, "_off_bound", lambda *args: False)
+    monkeypatch.setattr(sqp, "_slow_restoration", lambda run, c, viol, lin_viol, ct: pattern[it[0] - 1])
+    monkeypatch.setattr(sqp, "_correct", correct)
+    status, x, best, info = _run(prob, x0, st)
+    assert it[0] == len(pattern) and info["nit"] == len(pattern)
+    assert calls == corrected and info["slow_soc"] == len(corrected)
+
+
 def test_the_selection_is_extended_at_the_first_step_infeasible_beyond_the_selected_rows_violation(monkeypatch):
     """Seed 2 from the hold start with ``prune = 0.03``: the first accepted point whose full-set violation exceeds
     ``feas_tol`` and the largest violation of the selected rows gets its selection extended before the next QP,

@@ -75,6 +75,9 @@ _COST_FLOOR = 1e-6  # of the cost scaling, as in MPCController: a 1-mm error per
 # the merit falls by at least _ACCEPT of the model's prediction; the radius shrinks to _SHRINK x the step below
 # _POOR of it and doubles above _GOOD when the step reached the radius.
 _ACCEPT, _POOR, _GOOD, _SHRINK = 1e-4, 0.25, 0.75, 0.25
+# A step from a point breaking its rows that left them at least this fraction as violated, though its linearization
+# restored them, restored slowly; such a step right after one taken is corrected (D17).
+_SLOW = 0.5
 # After this many QPs of a tick found inconsistent in a row, the next is posed in its l1-elastic form first (the
 # paper scenario's tick 1052: 12 inconsistent QPs in a row; D15).
 _STREAK = 2
@@ -109,6 +112,8 @@ class _Run:
         self.sparse_failed = 0  # QPs PIQP's sparse solver failed on, solved again by the tick's solver
         self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
         self.soc_failed = 0  # corrections the QP solver failed on (the step's own rating stood)
+        # the last step taken restored its rows slowly (_slow_restoration), and the steps so corrected (D17)
+        self.slow, self.slow_soc = False, 0
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
         # the tick's last QPs found inconsistent in a row and the radius of the last: from _STREAK on, the next QP is
         # posed elastic first in a trust region no larger (a larger box can make the rows' linearization consistent)
@@ -289,6 +294,15 @@ def _off_bound(run, c, d, A, act, ct):
             and float((ct - c - A @ d)[on].max()) > run.st.feas_tol)
 
 
+def _slow_restoration(run, c, viol, lin_viol, ct):
+    """From a point breaking its rows (``c``, l1 violation ``viol``), a step whose linearization restored them (to
+    ``lin_viol``) left them (``ct``) more than ``feas_tol`` worse than that and at least :data:`_SLOW` as violated
+    as before: the rows' curvature along the step undid at least half of the restoration (D17 of
+    ``paper_notes.md``: N = 50's slowest tick took 16 such steps, each leaving 0.5-0.75 of the violation)."""
+    vt = _violation1(ct)
+    return not _holds(run, c) and vt > lin_viol + run.st.feas_tol and vt >= _SLOW * viol
+
+
 def _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
     """Second-order corrections of the step ``d`` from ``x`` to rows ``ct`` (Nocedal & Wright, Alg. 18.3): the QP
     again, warm-started with the step's working set, with the rows shifted by their curvature along it,
@@ -358,7 +372,10 @@ def _solve_selected(run, x, info):
         predicted = decrease + run.nu * (viol - lin_viol)  # of the l1 merit J / J_0 + nu ||c^-||_1
         ratio, xt, Jt, ct = _trial(run, x, d, J, viol, predicted)
         done = _done(run, ct, predicted, step, ratio, Jt, small)
-        if (ratio < _ACCEPT and _violation1(ct) > lin_viol) or (ratio < _GOOD and _off_bound(run, c, d, A, act, ct)):
+        slow = ratio < _GOOD and _slow_restoration(run, c, viol, lin_viol, ct)
+        if ((ratio < _ACCEPT and _violation1(ct) > lin_viol) or (ratio < _GOOD and _off_bound(run, c, d, A, act, ct))
+                or (slow and run.slow)):
+            run.slow_soc += slow and run.slow
             ratio_c, xc, Jc, cc, p = _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct)
             if ratio_c > ratio:
                 ratio, xt, Jt, ct = ratio_c, xc, Jc, cc
@@ -389,6 +406,7 @@ def _solve_selected(run, x, info):
             model = None
             continue
         x, J, c, model, run.active = xt, Jt, ct, None, act
+        run.slow = slow
         run.x = x
         x_feasible = v <= st.feas_tol
         if done and x_feasible:
@@ -424,7 +442,7 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
         whose elastic step had slack or whose QP was infeasible as it is), ``extended`` (of which ``withdrawn``
         withdrew the step that found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed
-        on), ``models``, ``radius``, ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first;
+        on; ``slow_soc`` the steps corrected as a slow restoration after one, D17), ``models``, ``radius``, ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first;
         ``elastic_first_posed`` of them then posed as they are, ``elastic_first_failed`` of those after the QP
         solver failed on the elastic form) and any message.
     state : SQPState, optional
@@ -460,5 +478,6 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     info.update(qp_iter=run.qp_iter, n_eval_sqp=run.evals, elastic=run.elastic, elastic_known=run.known,
                 extended=run.extended, soc=run.soc, radius=run.radius, models=run.models,
                 sparse_failed=run.sparse_failed, withdrawn=run.withdrawn, soc_failed=run.soc_failed,
+                slow_soc=run.slow_soc,
                 **{k: getattr(run, k) for k in ("elastic_first", "elastic_first_posed", "elastic_first_failed")})
     return status, run.x
