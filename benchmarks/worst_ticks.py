@@ -5,8 +5,8 @@ scenario, replayed (Eqs. (21)-(25); the 2.5x floor at the max of ``benchmarks/RE
 
 The per-tick maximum of a closed loop is one sample of each tick, and on a shared host a 1-ms stall lands on any of
 them: the ratio of two loops' maxima moves by more than the code's changes do (``paper_notes.md`` D14-D16).  Here,
-for each solver, one closed loop of the paper scenario (corrected MPC, seed 1) finds the ``--top`` slowest ticks;
-a second loop captures the controller's state before each of them (:func:`benchmarks.tick_parts.capture`).  Each
+for each solver, two closed loops of the paper scenario (corrected MPC, seed 1) rank the ticks by the faster of
+their two times and give the ``--top`` slowest; a third loop captures the controller's state before each of them (:func:`benchmarks.tick_parts.capture`).  Each
 captured tick of both solvers is then replayed ``--repeats`` times (as :func:`benchmarks.tick_parts.replay`: the same
 iterations every time, the budget is deterministic; the whole controller step timed, no part timers), in rounds that replay every tick of every solver once, so
 that the host's speed, which changes within seconds, reaches both solvers alike.  The fastest replay of a tick is the estimate least disturbed by the host; the largest of these
@@ -30,16 +30,20 @@ from .tick_parts import capture
 SOLVERS = ("sqp", "slsqp")
 #: Ticks of the paper scenario's 20-s run (delta = 0.01 s).
 TICKS = 2000
+#: Loops whose per-tick minimum ranks the ticks.
+LOOPS = 2
 
 
-def slowest(solver, top, ticks=TICKS):
-    """``solver``'s ``top`` slowest ticks among the first ``ticks`` of one paper-scenario loop and the controller
-    captured before each: ``(ctrl, {tick: state}, {tick: (loop time [ms], iterations)})``."""
-    _, _, res = capture({ticks - 1}, solver)
-    loop = np.asarray(res.solve_time, float) * 1e3
+def slowest(solver, top, ticks=TICKS, loops=LOOPS):
+    """``solver``'s ``top`` slowest ticks among the first ``ticks`` of the paper scenario, ranked by each tick's
+    fastest time over ``loops`` loops (one loop's slowest can miss a tick a stall hid, or take one a stall hit), and
+    the controller captured before each in one more loop: ``(ctrl, {tick: state}, {tick: (fastest loop time [ms],
+    iterations)})``."""
+    runs = [capture({ticks - 1}, solver)[2] for _ in range(loops)]
+    loop = np.min([np.asarray(r.solve_time, float) for r in runs], axis=0) * 1e3
     slow = [int(k) for k in np.argsort(loop, kind="stable")[::-1][:top]]
     ctrl, saved, _ = capture(set(slow), solver)
-    return ctrl, saved, {k: (float(loop[k]), int(res.info[k].get("nit", 0))) for k in slow}
+    return ctrl, saved, {k: (float(loop[k]), int(runs[0].info[k].get("nit", 0))) for k in slow}
 
 
 def _replay(ctrl, state):
@@ -55,7 +59,7 @@ def _replay(ctrl, state):
 
 
 def worst_ticks(solvers, top, repeats, ticks=TICKS):
-    """``{solver: {tick: (fastest replay [ms], loop time [ms], iterations)}}`` of each solver's ``top`` slowest
+    """``{solver: {tick: (fastest replay [ms], faster loop time [ms], iterations)}}`` of each solver's ``top`` slowest
     ticks among the first ``ticks`` of the paper scenario.  The replays are interleaved -- each round replays every
     captured tick of every solver once -- so that a change of the host's speed reaches both solvers alike.  A
     replay whose iterations differ from the loop's is an error: the capture did not reproduce the tick."""
@@ -92,11 +96,12 @@ def main(argv=None):
         for s in solvers:
             line = "  ".join(f"{k}: {r:.2f} ({lp:.2f}, {it})" for k, (r, lp, it) in
                              sorted(rows[s].items(), key=lambda kv: -kv[1][0]))
-            print(f"{s:6s} the fastest of {repeats} replays [ms] (loop [ms], iterations), slowest first: {line}",
+            print(f"{s:6s} the fastest of {repeats} replays [ms] (faster of 2 loops [ms], iterations), slowest first: {line}",
                   flush=True)
     worst = {s: max(rows[s].items(), key=lambda kv: kv[1][0]) for s in solvers}
     for s, (k, (r, lp, _)) in worst.items():
-        print(f"{s:6s} worst replayed tick {k}: {r:.2f} ms (the loop's max {max(v[1] for v in rows[s].values()):.2f} ms)")
+        print(f"{s:6s} worst replayed tick {k}: {r:.2f} ms (the slowest tick of the loops, each tick at its faster "
+              f"time: {max(v[1] for v in rows[s].values()):.2f} ms)")
     if len(solvers) == 2:
         ratio = worst["slsqp"][1][0] / worst["sqp"][1][0]
         print(f"SLSQP / SQP at the worst replayed tick: {ratio:.2f}x (floor 2.5x at the max)")

@@ -232,10 +232,10 @@ def test_tick_parts_quick_replays_each_captured_tick_with_the_same_iterations_an
 
 
 def test_worst_ticks_replays_each_solvers_slowest_ticks_interleaved_and_takes_the_fastest(monkeypatch, capsys):
-    """``benchmarks.worst_ticks --quick``: the ticks replayed are the loop's slowest, in rounds that replay every
-    tick of every solver once; each tick's figure is its fastest replay, with the loop's iterations, and the ratio
-    is SLSQP's worst over the SQP's; a replay that does not reproduce the loop's iterations is an error; bad options
-    are a one-line error naming them."""
+    """``benchmarks.worst_ticks --quick``: the ticks replayed are the slowest of two loops (each tick at its faster
+    time), in rounds that replay every tick of every solver once; each tick's figure is its fastest replay, with
+    the loop's iterations, and the ratio is SLSQP's worst over the SQP's; a replay that does not reproduce the
+    loop's iterations is an error; bad options are a one-line error naming them."""
     from benchmarks import worst_ticks
 
     real, order, times = worst_ticks._replay, [], iter(range(1, 10**6))
@@ -249,7 +249,7 @@ def test_worst_ticks_replays_each_solvers_slowest_ticks_interleaved_and_takes_th
 
     def capturing(ticks, solver):
         got = capture(ticks, solver)
-        loops.setdefault(solver, got[2])  # the first loop of each solver: the one its slowest ticks come from
+        loops.setdefault(solver, []).append(got[2])  # the first two of each solver rank its ticks
         return got
 
     monkeypatch.setattr(worst_ticks, "_replay", replay)
@@ -257,10 +257,11 @@ def test_worst_ticks_replays_each_solvers_slowest_ticks_interleaved_and_takes_th
     rows = worst_ticks.main(["--quick"])
     out = capsys.readouterr().out
     for s in ("sqp", "slsqp"):
-        loop = np.asarray(loops[s].solve_time) * 1e3
+        assert len(loops[s]) == 3  # two loops rank the ticks, a third captures them
+        loop = np.minimum(*(np.asarray(r.solve_time) * 1e3 for r in loops[s][:2]))  # each tick's faster time
         assert len(loop) == 60 and len(rows[s]) == 2
-        assert min(loop[k] for k in rows[s]) >= max(np.delete(loop, list(rows[s])))  # the 2 slowest of the loop
-        assert {k: rows[s][k][1:] for k in rows[s]} == {k: (loop[k], loops[s].info[k]["nit"]) for k in rows[s]}
+        assert min(loop[k] for k in rows[s]) >= max(np.delete(loop, list(rows[s])))  # the 2 slowest of them
+        assert {k: rows[s][k][1:] for k in rows[s]} == {k: (loop[k], loops[s][0].info[k]["nit"]) for k in rows[s]}
     rnd = [(s, k) for s in ("sqp", "slsqp") for k in rows[s]]
     assert order == rnd * 2  # two rounds, each every tick of every solver once
     for s in ("sqp", "slsqp"):
