@@ -32,7 +32,8 @@ or the elastic form failed (D15 of ``paper_notes.md``: the one answer this chang
 multipliers exceed the slack weight). A step is taken when the l1 merit
 ``J / J_0 + nu sum_i max(0, -c_i)`` falls by a fraction of the model's prediction (after at most two second-order
 corrections of the rows where the merit rejected it with the rows worse than linearized, or where the model erred
-along it and a row held at its linearized bound ended off it; D12); the radius follows the ratio of the two, and
+along it and a row held at its linearized bound ended off it, D12; or where it restored broken rows slowly right after
+a step that did too, D17); the radius follows the ratio of the two, and
 ``nu`` is at least twice the multipliers of each consistent QP and at least the slack weight after an elastic one.
 The iteration stops at a KKT point of the selected problem (the QP's step or its predicted decrease below
 ``sqp_tol``, the rows holding); where the rows hold to ``feas_tol`` but their linearization is inconsistent and the
@@ -332,8 +333,9 @@ def _solve_selected(run, x, info):
 
     A step gets second-order corrections (:func:`_correct`: the QP again with the rows shifted by their curvature
     along the step, Nocedal & Wright Alg. 18.3) where the merit rejects it while the rows came out worse than
-    linearized (the Maratos effect), or where it rated below ``_GOOD`` and slid off a curved row it was to follow
-    (:func:`_off_bound`); the best-rated of step and corrections goes on.  A rejected step keeps the model of the
+    linearized (the Maratos effect), where it rated below ``_GOOD`` and slid off a curved row it was to follow
+    (:func:`_off_bound`), or where it rated below ``_GOOD`` and restored broken rows slowly right after a step
+    taken that did too (:func:`_slow_restoration`); the best-rated of step and corrections goes on.  A rejected step keeps the model of the
     last iterate and shrinks the radius.  Every accepted iterate is re-checked on the full set (Eqs. (23)-(25));
     when a left-out row is the most violated one, the selection is extended there before the next QP (the
     selection is valid near the warm start only).  Where the
