@@ -270,6 +270,9 @@ def test_worst_ticks_replays_each_solvers_slowest_ticks_interleaved_and_takes_th
             assert rows[s][k][0] == min(float((j + 1) % 7) for j in i)
     assert rows["ratio"] == max(r[0] for r in rows["slsqp"].values()) / max(r[0] for r in rows["sqp"].values())
     assert "SLSQP / SQP at the worst replayed tick" in out
+    monkeypatch.setattr(worst_ticks, "_replay", real)
+    once = worst_ticks.main(["--quick", "--solvers", "sqp,sqp"])  # each solver once, no ratio without both
+    assert sorted(once) == ["sqp"] and "SLSQP / SQP" not in capsys.readouterr().out
     monkeypatch.setattr(worst_ticks, "_replay", lambda ctrl, state: (1.0, type("O", (), {"info": {"nit": -1}})()))
     with pytest.raises(SystemExit, match="replayed with -1 iterations, the loop took"):
         worst_ticks.main(["--quick", "--solvers", "sqp"])

@@ -1501,23 +1501,32 @@ def test_slow_restoration_is_a_step_from_broken_rows_that_left_half_their_violat
     (0.3, [True] * 6, [], [2, 3, 4, 5, 6], 5),  # from the second slow step on
     (0.3, [True, False, True, True, False, True], [], [4], 1),  # only a slow step right after a slow one taken
     (0.8, [True] * 6, [], [], 0),  # rated at least 0.75: no correction
-    (0.3, [True] * 3, [1], [1, 2, 3], 2),  # the first corrected as having slid off a row: not counted
+    (0.3, [True] * 3, [2], [2, 3], 1),  # the second corrected as having slid off a row too: not counted
+    ([0.3, 1e-5, 0.3, 0.3], [True, False, True, True], [], [3, 4], 2),  # a rejected step leaves the flag
 ])
 def test_a_slow_restoration_right_after_one_taken_is_corrected(monkeypatch, rated, pattern, slid, corrected,
                                                                  slow_soc):
     """The penalty-only cost from ``x0 = 3`` in every gain, radius 0.07: each step reaches the radius and is
-    taken (its rating ``rated`` injected, at least 1e-4), and only the steps ``slid`` slid off a row (injected).  A
-    step the ``pattern`` marks as a slow restoration (injected ``_slow_restoration``) is corrected where the step
-    taken before it was one too, and rated below 0.75 (D17 of ``paper_notes.md``); the correction injected as rated
-    ``-inf``, the step itself goes on.  ``info["slow_soc"]`` counts the corrections the rule asked for."""
+    taken where its rating (``rated``, injected, per step where a list) is at least 1e-4, and only the steps
+    ``slid`` slid off a row (injected).  A step the ``pattern`` marks as a slow restoration (injected
+    ``_slow_restoration``) is corrected where the step taken before it was one too, and rated below 0.75 (D17 of
+    ``paper_notes.md``); a rejected step leaves that flag as it was.  The correction is injected as rated ``-inf``:
+    the step itself goes on.  ``info["slow_soc"]`` counts the corrections only this rule asked for."""
     prob = _penalty_only()
     st = _settings(prune=0.05, sqp_radius=0.07, sqp_tol=1e-9, sqp_maxiter=len(pattern))
     x0 = np.full(4, 3.0)
-    real_trial, it, calls = sqp._trial, [0], []
+    real_trial, it, calls, plain_rows, judged = sqp._trial, [0], [], [], []
+    ratings = rated if isinstance(rated, list) else [rated] * len(pattern)
 
     def trial(run, x, d, J, viol, predicted):
         it[0] += 1
-        return (rated, *real_trial(run, x, d, J, viol, predicted)[1:])
+        out = real_trial(run, x, d, J, viol, predicted)
+        plain_rows.append(out[3])
+        return (ratings[it[0] - 1], *out[1:])
+
+    def slow_restoration(run, c, viol, lin_viol, ct):
+        judged.append((it[0], ct is plain_rows[-1]))  # the plain step's rows, whichever step is then taken
+        return pattern[it[0] - 1]
 
     def correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
         calls.append(it[0])
@@ -1525,11 +1534,12 @@ def test_a_slow_restoration_right_after_one_taken_is_corrected(monkeypatch, rate
 
     monkeypatch.setattr(sqp, "_trial", trial)
     monkeypatch.setattr(sqp, "_off_bound", lambda *args: it[0] in slid)
-    monkeypatch.setattr(sqp, "_slow_restoration", lambda run, c, viol, lin_viol, ct: pattern[it[0] - 1])
+    monkeypatch.setattr(sqp, "_slow_restoration", slow_restoration)
     monkeypatch.setattr(sqp, "_correct", correct)
     status, x, best, info = _run(prob, x0, st)
     assert it[0] == len(pattern) and info["nit"] == len(pattern)
     assert calls == corrected and info["slow_soc"] == slow_soc
+    assert judged == [(k + 1, True) for k in range(len(pattern)) if ratings[k] < 0.75]  # once per step below 0.75
 
 
 def test_the_selection_is_extended_at_the_first_step_infeasible_beyond_the_selected_rows_violation(monkeypatch):

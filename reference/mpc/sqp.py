@@ -296,10 +296,11 @@ def _off_bound(run, c, d, A, act, ct):
 
 
 def _slow_restoration(run, c, viol, lin_viol, ct):
-    """From a point breaking its rows (``c``, l1 violation ``viol``), a step whose linearization restored them (to
-    ``lin_viol``) left them (``ct``) more than ``feas_tol`` worse than that and at least :data:`_SLOW` as violated
-    as before: the rows' curvature along the step undid at least half of the restoration (D17 of
-    ``paper_notes.md``: N = 50's slowest tick took 16 such steps, each leaving 0.5-0.75 of the violation)."""
+    """From a point breaking its rows (``c``, l1 violation ``viol``), a step left them (``ct``) at least :data:`_SLOW`
+    as violated as before and more than ``feas_tol`` (in l1) worse than its linearization (``lin_viol``).  Where
+    the linearization restored them (``lin_viol`` near 0, as in the crawl this is for), the rows' curvature along
+    the step undid at least half of the restoration (D17 of ``paper_notes.md``: N = 50's slowest tick took 16 such
+    steps, each leaving 0.5-0.75 of the violation)."""
     vt = _violation1(ct)
     return not _holds(run, c) and vt > lin_viol + run.st.feas_tol and vt >= _SLOW * viol
 
@@ -335,10 +336,10 @@ def _solve_selected(run, x, info):
     along the step, Nocedal & Wright Alg. 18.3) where the merit rejects it while the rows came out worse than
     linearized (the Maratos effect), where it rated below ``_GOOD`` and slid off a curved row it was to follow
     (:func:`_off_bound`), or where it rated below ``_GOOD`` and restored broken rows slowly right after a step
-    taken that did too (:func:`_slow_restoration`); the best-rated of step and corrections goes on.  A rejected step keeps the model of the
-    last iterate and shrinks the radius.  Every accepted iterate is re-checked on the full set (Eqs. (23)-(25));
-    when a left-out row is the most violated one, the selection is extended there before the next QP (the
-    selection is valid near the warm start only).  Where the
+    taken that did too (:func:`_slow_restoration`); the best-rated of step and corrections goes on.  A rejected
+    step keeps the model of the last iterate and shrinks the radius.  Every accepted iterate is re-checked on the
+    full set (Eqs. (23)-(25)); when a left-out row is the most violated one, the selection is extended there before
+    the next QP (the selection is valid near the warm start only).  Where the
     step started from an iterate a step taken found inside the full set, it is withdrawn instead (not from the
     start: there the rows were selected, and withdrawing its first step gave more fallback ticks, D11): the next
     QP is solved at the same point and radius, with a new model for the added rows' Jacobian (constraint
@@ -374,10 +375,14 @@ def _solve_selected(run, x, info):
         predicted = decrease + run.nu * (viol - lin_viol)  # of the l1 merit J / J_0 + nu ||c^-||_1
         ratio, xt, Jt, ct = _trial(run, x, d, J, viol, predicted)
         done = _done(run, ct, predicted, step, ratio, Jt, small)
+        # D17: the plain step's slowness is carried to the next iteration whichever step is taken (it says the
+        # linearization restores the rows slowly here); a rejected or withdrawn step leaves x, and the flag, as they
+        # were, and it carries over into a solve repeated on an extended selection (the same tick, nearby points)
         slow = ratio < _GOOD and _slow_restoration(run, c, viol, lin_viol, ct)
-        if ((ratio < _ACCEPT and _violation1(ct) > lin_viol) or (ratio < _GOOD and _off_bound(run, c, d, A, act, ct))
-                or (slow and run.slow)):
-            run.slow_soc += slow and run.slow
+        asked = ((ratio < _ACCEPT and _violation1(ct) > lin_viol)
+                 or (ratio < _GOOD and _off_bound(run, c, d, A, act, ct)))
+        if asked or (slow and run.slow):
+            run.slow_soc += slow and run.slow and not asked  # the corrections only this rule asked for
             ratio_c, xc, Jc, cc, p = _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct)
             if ratio_c > ratio:
                 ratio, xt, Jt, ct = ratio_c, xc, Jc, cc
@@ -444,7 +449,8 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
         whose elastic step had slack or whose QP was infeasible as it is), ``extended`` (of which ``withdrawn``
         withdrew the step that found the rows), ``soc`` (corrections; ``soc_failed`` of them the QP solver failed
-        on; ``slow_soc`` the steps corrected as a slow restoration after one, D17), ``models``, ``radius``, ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first;
+        on; ``slow_soc`` the steps corrected only as a slow restoration after one, D17), ``models``, ``radius``,
+        ``sparse_failed``, ``elastic_first`` (QPs posed in their elastic form first;
         ``elastic_first_posed`` of them then posed as they are, ``elastic_first_failed`` of those after the QP
         solver failed on the elastic form) and any message.
     state : SQPState, optional
