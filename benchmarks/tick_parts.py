@@ -96,17 +96,24 @@ def _timers(acc, cnt):
             setattr(owner, name, f)
 
 
+def restore(ctrl, state):
+    """Put the controller back in a captured tick's state (deep copies: a replay does not change the capture) and
+    return a copy of the tick's observation."""
+    d, obs = state
+    ctrl.__dict__.clear()
+    ctrl.__dict__.update(copy.deepcopy(d))
+    return copy.deepcopy(obs)
+
+
 def replay(ctrl, state, repeats):
     """Replay one captured tick ``repeats`` times, through the simulator's controller call (the garbage collector
     paused, as in the loop); ``(parts [ms], counts, output)`` of the fastest replay and every replay's step [ms]."""
     best, steps = None, []
     for _ in range(repeats):
         acc, cnt = defaultdict(float), defaultdict(int)
-        d, obs = state
-        ctrl.__dict__.clear()
-        ctrl.__dict__.update(copy.deepcopy(d))
+        obs = restore(ctrl, state)
         with _timers(acc, cnt):
-            out = simulation._controller_step(ctrl, copy.deepcopy(obs))
+            out = simulation._controller_step(ctrl, obs)
         steps.append(acc["step"] * 1e3)
         if best is None or steps[-1] < best[0]["step"]:
             best = ({k: v * 1e3 for k, v in acc.items()}, dict(cnt), out)

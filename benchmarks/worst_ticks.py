@@ -20,7 +20,6 @@ replays (smoke test).
 from __future__ import annotations
 
 import argparse
-import copy
 import time
 
 import numpy as np
@@ -28,7 +27,7 @@ from threadpoolctl import threadpool_limits
 
 from reference import simulation
 
-from .tick_parts import capture
+from .tick_parts import capture, restore
 
 SOLVERS = ("sqp", "slsqp")
 #: Ticks of the paper scenario's 20-s run (delta = 0.01 s).
@@ -52,10 +51,7 @@ def slowest(solver, top, ticks=TICKS, loops=LOOPS):
 def _replay(ctrl, state):
     """One replay of a captured tick through the simulator's controller call (the garbage collector paused, as in
     the loop), untimed parts: ``(step [ms], output)``."""
-    d, obs = state
-    ctrl.__dict__.clear()
-    ctrl.__dict__.update(copy.deepcopy(d))
-    obs = copy.deepcopy(obs)
+    obs = restore(ctrl, state)
     t0 = time.perf_counter()
     out = simulation._controller_step(ctrl, obs)
     return (time.perf_counter() - t0) * 1e3, out

@@ -113,7 +113,8 @@ class _Run:
         self.sparse_failed = 0  # QPs PIQP's sparse solver failed on, solved again by the tick's solver
         self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
         self.soc_failed = 0  # corrections the QP solver failed on (the step's own rating stood)
-        # the last step taken restored its rows slowly (_slow_restoration), and the steps so corrected (D17)
+        # the last step taken was a slow restoration (its plain step: _slow_restoration), and the corrections only
+        # that rule asked for (D17)
         self.slow, self.slow_soc = False, 0
         self.inconsistent = None  # (x, c, A, radius) of the last QP of an iteration found inconsistent
         # the tick's last QPs found inconsistent in a row and the radius of the last: from _STREAK on, the next QP is
