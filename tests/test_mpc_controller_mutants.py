@@ -293,6 +293,28 @@ def test_wall_time_guard_caps_a_tick_begun_longer_ago_than_time_budget(spy):
     assert "capped" not in info and status == "solved:gamma<=0"
 
 
+def test_slsqp_begins_no_evaluation_the_longest_interval_so_far_would_carry_past_the_deadline(monkeypatch):
+    """A clock that advances 1 s per reading and a deadline 3.5 s after the first evaluation: SLSQP's first three
+    evaluations are begun, the fourth (at 3 s, with 1-s intervals: ending at 4 s) is refused, and the tick ends
+    capped on the best feasible point seen (a guard that only looked at the clock would begin it: 3 < 3.5)."""
+    import reference.mpc.budget as budget_mod
+
+    reads = []
+
+    def clock():
+        reads.append(float(len(reads)))
+        return reads[-1]
+
+    ctrl, prob, _ = _pair()
+    x, status, info = _solve(ctrl, prob, HOLD)  # without the fake clock: more than three evaluations
+    assert "capped" not in info and prob.n_eval > 4
+    ctrl, prob, _ = _pair()
+    monkeypatch.setattr(budget_mod, "time", SimpleNamespace(perf_counter=clock))
+    x, status, info = _solve(ctrl, prob, HOLD, t0=3.5 - ctrl.settings.time_budget)
+    assert info["capped"] is True and status == "cap:best-feasible"
+    assert reads == [0.0, 1.0, 2.0, 3.0]
+
+
 def test_a_capped_tick_with_nothing_feasible_answers_the_fallback(spy):
     ctrl, prob, _ = _pair(max_evals=0)
     x, status, info = _solve(ctrl, prob, np.zeros(4))  # K = 0: the robots close in (infeasible)

@@ -369,3 +369,36 @@ def test_qp_sparse_quick_mode_captures_the_loops_qps_and_both_solvers_agree_on_t
     assert len(reg) >= 20 and np.all(reg[:, 0] > 0) and np.all(reg[:, 4:6] > 0)
     assert reg[:, 6].max() <= 1e-6 and not reg[:, 7].any()  # the steps agree (scaled gains), no sparse failure
     assert "10           regular" in capsys.readouterr().out
+
+
+def test_the_wall_time_guard_begins_no_step_the_longest_so_far_would_carry_past_the_deadline(monkeypatch):
+    """A clock that advances 1 s per reading, a deadline 3.5 s after the first check: the prediction, the model and
+    the QP are begun (each check at most 1 s plus the longest interval, 1 s, before the deadline); the trial point's
+    prediction, begun at 3 s, would end at 4 s and is refused, so the solve stops there with ``"cap"``."""
+    from types import SimpleNamespace
+
+    from reference.mpc import budget as budget_mod
+
+    prob = _problem(0)
+    x0 = np.zeros(prob.pred.P)
+    st = _settings()
+    prob.select(x0, st.prune)
+    best = _BestFeasible(prob, st.feas_tol)
+    best.note(x0, always=True)
+    reads = []
+
+    def clock():
+        reads.append(float(len(reads)))
+        return reads[-1]
+
+    monkeypatch.setattr(budget_mod, "time", SimpleNamespace(perf_counter=clock))
+    calls = []
+    for name in ("model", "qp"):
+        real = getattr(sqp._Run, name)
+        monkeypatch.setattr(sqp._Run, name, lambda self, *a, _real=real, _name=name, **k: (calls.append(_name),
+                                                                                          _real(self, *a, **k))[1])
+    info = {}
+    status, _ = sqp.minimize_sqp(prob, x0, best, st, 3.5, info)
+    assert status == "cap" and info["capped"] is True
+    assert calls == ["model", "qp"] and info["n_eval_sqp"] == 2  # the warm start's prediction, the refused trial's
+    assert reads == [0.0, 1.0, 2.0, 3.0]

@@ -54,6 +54,7 @@ from ..geometry import pair_indices
 from ..graph import CommunicationGraph
 from ..exceptions import SolverError
 from ..interfaces import ControlOutput
+from .budget import BudgetSpent, TickBudget
 from .checks import check_conditions, fates_uncertain
 from .desired import DesiredWindow, held_obstacles
 from .predictor import Predictor, loop_delay_bound
@@ -84,10 +85,6 @@ _SCALE = 10.0
 # Horizon-floor of the cost scaling: the cost of a 1-mm error on every robot over the horizon [m^2].
 _COST_FLOOR = 1e-6
 
-
-
-class _Budget(Exception):
-    """Raised inside the objective when the per-tick evaluation or wall-time budget is spent."""
 
 
 class _BestFeasible:
@@ -400,12 +397,10 @@ class MPCController:
         # cost scaled to O(1) at the warm start; the floor is the cost of a 1-mm error over the horizon
         jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
         bounds = [(-st.gain_bound / prob.scale, st.gain_bound / prob.scale)] * len(x0)
-        evals = [0]
+        budget = TickBudget(st.max_evals, budget_end)  # checked before each evaluation
 
         def fun(x):
-            evals[0] += 1
-            if evals[0] > st.max_evals or time.perf_counter() > budget_end:
-                raise _Budget
+            budget.evaluation()
             J = prob.objective_value(x)
             best.note(x)
             return J * jscale
@@ -429,7 +424,7 @@ class MPCController:
                 if not prob.extend_selection(res.x, st.prune) and attempt >= st.restarts:
                     break
                 start = res.x
-        except _Budget:
+        except BudgetSpent:
             info["capped"] = True
             return "cap", res
         except (ValueError, np.linalg.LinAlgError, FloatingPointError, SolverError) as exc:

@@ -89,7 +89,9 @@ class MPCSettings:
     hold_start : bool
         Also try the warm start ``K = -Lambda`` (hold every error) when the shifted plan is infeasible.
     time_budget : float
-        Wall-time guard per tick [s] against a stalled solve (not meant to bind).
+        Wall-time guard per tick [s] against a stalled solve (not meant to bind): no evaluation, model or QP is
+        begun that would end past it if it took as long as the longest interval between two of them so far
+        (:class:`~reference.mpc.budget.TickBudget`).
     ftol : float
         SLSQP tolerance on the (scaled) cost.
     prune : float
@@ -142,7 +144,8 @@ class MPCSettings:
     restarts: int = option(1, doc="extra SLSQP solves from the last iterate after an infeasible one", lo=0)
     max_evals: int = option(30, doc="cost evaluations per tick over all solves", lo=0)
     hold_start: bool = option(True, doc="also try the warm start K = -Lambda when the shifted plan is infeasible")
-    time_budget: float = option(0.5, doc="wall-time guard per tick (not meant to bind)", unit="s", lo=0.0, lo_open=True)
+    time_budget: float = option(0.5, doc="wall-time guard per tick: no step begun that would end past it (not meant to "
+                                "bind)", unit="s", lo=0.0, lo_open=True)
     ftol: float = option(1e-4, doc="SLSQP tolerance on the scaled cost", lo=0.0, lo_open=True)
     prune: float = option(0.08, doc="constraints above this at the warm start are left out (re-checked)", unit="m",
                           lo=0.0)

@@ -56,12 +56,11 @@ Axehill, IEEE TAC 67(8), 2022 (DAQP).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy import sparse
 
 from ..exceptions import SolverError
+from .budget import BudgetSpent, TickBudget
 from .predictor import coupling_blocks
 from .qp import _INF, QP_SOLVERS, _working_set, load_qp_solver, load_sparse_solver  # noqa: F401 (re-exported)
 from .subproblem import (_SLACK_REG, SQPState, _remap, _row_keys, _violation1, elastic_form,  # noqa: F401 (re-exported)
@@ -98,18 +97,15 @@ SPARSE_QP_MIN = 250
 # ----------------------------------------------------------------------------- the SQP
 
 
-class _Budget(Exception):
-    """Raised when the tick's evaluation or wall-time budget is spent."""
-
-
 class _Run:
     """One tick's SQP: scaling, budget, merit weight, trust region and counters shared by its solves."""
 
     def __init__(self, prob, x0, best, settings, budget_end, state):
-        self.prob, self.best, self.st, self.budget_end, self.state = prob, best, settings, budget_end, state
+        self.prob, self.best, self.st, self.state = prob, best, settings, state
+        self.budget = TickBudget(settings.max_evals, budget_end)  # checked before each prediction, model and QP
         # cost scaled to O(1) at the warm start, as for SLSQP (MPCController._minimize)
         self.jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
-        self.evals = self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
+        self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
         self.sparse_failed = 0  # QPs PIQP's sparse solver failed on, solved again by the tick's solver
         self.withdrawn = 0  # steps withdrawn: they left the full set through rows not selected
         self.soc_failed = 0  # corrections the QP solver failed on (the step's own rating stood)
@@ -128,15 +124,19 @@ class _Run:
         self.radius = settings.sqp_radius
         self.active = self.keys = self.x = self.elastic_active = self.elastic_keys = None
 
+    @property
+    def evals(self):
+        """Evaluations of the tick so far, the one that found the budget spent included."""
+        return self.budget.evals
+
     def value(self, x):
         """Scaled cost and the selected rows at ``x`` (one prediction without sensitivities), counted."""
-        self.evals += 1
-        if self.evals > self.st.max_evals or time.perf_counter() > self.budget_end:
-            raise _Budget
+        self.budget.evaluation()
         return self.prob.objective_value(x) * self.jscale, self.prob.constraints(x)
 
     def model(self, x):
         """Scaled gradient, regularized Gauss-Newton Hessian and selected-row Jacobian at ``x`` (sensitivities)."""
+        self.budget.check()
         self.models += 1
         g, B = gauss_newton(self.prob, x)
         g, B = g * self.jscale, B * self.jscale
@@ -153,6 +153,7 @@ class _Run:
         form is dense, goes to that form first (:meth:`_elastic_first`).  Returns ``(d, y, active, lin_violation)``:
         the step, the row multipliers, the working set (bounds, then rows), and the l1 violation of the rows after it.
         """
+        self.budget.check()
         P, m = len(x), len(c)
         lo = np.maximum(-self.ub - x, -self.radius)
         hi = np.minimum(self.ub - x, self.radius)
@@ -444,7 +445,8 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     settings : reference.mpc.settings.MPCSettings
         ``gain_bound, feas_tol, prune, restarts, max_evals`` and the ``sqp_*`` fields.
     budget_end : float
-        ``time.perf_counter()`` deadline [s].
+        ``time.perf_counter()`` deadline [s]: no prediction, model or QP is begun that would end past it if it took
+        as long as the longest interval between two of them so far (:class:`~reference.mpc.budget.TickBudget`).
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (QPs answered by their l1-elastic
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
@@ -476,7 +478,7 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
             # infeasible on the full set: add the violated left-out rows; without any, go on only after a cap
             if not prob.extend_selection(x, st.prune) and (converged or attempt >= st.restarts):
                 break
-    except _Budget:
+    except BudgetSpent:
         info["capped"] = True
         status = "cap"
     except (ValueError, np.linalg.LinAlgError, FloatingPointError, SolverError) as exc:

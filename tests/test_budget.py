@@ -1,0 +1,80 @@
+"""The per-tick budget (``reference.mpc.budget``): the evaluation count, and a deadline no step is begun past."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, strategies as st
+
+from reference.mpc.budget import BudgetSpent, TickBudget
+
+
+class _Clock:
+    """Reads the given times in turn."""
+
+    def __init__(self, times):
+        self.times = list(times)
+        self.reads = 0
+
+    def __call__(self):
+        self.reads += 1
+        return self.times[self.reads - 1]
+
+
+def _checks_passed(times, deadline, max_evals=10**9):
+    """How many evaluations pass before :class:`BudgetSpent`, the clock reading ``times`` in turn."""
+    budget = TickBudget(max_evals, deadline, _Clock(times))
+    for k in range(len(times)):
+        try:
+            budget.evaluation()
+        except BudgetSpent:
+            return k
+    return len(times)
+
+
+def test_the_evaluation_past_max_evals_is_refused_and_counted():
+    budget = TickBudget(2, 1e9, _Clock([0.0] * 5))
+    budget.evaluation()
+    budget.evaluation()
+    with pytest.raises(BudgetSpent):
+        budget.evaluation()
+    assert budget.evals == 3
+
+
+def test_the_first_check_stops_only_past_the_deadline():
+    """No interval is known at the first check: the deadline itself is the limit."""
+    assert _checks_passed([5.0], deadline=5.0) == 1
+    assert _checks_passed([5.0 + 1e-9], deadline=5.0) == 0
+
+
+def test_a_step_that_would_end_past_the_deadline_is_not_begun():
+    """Steps of 10 s from 0 against a deadline at 35 s: the one begun at 20 s ends at 30 s, the one at 30 s would end
+    at 40 s and is refused (a guard that only looked at the clock would begin it: 30 < 35)."""
+    assert _checks_passed([0.0, 10.0, 20.0, 30.0, 40.0], deadline=35.0) == 3
+    assert _checks_passed([0.0, 10.0, 20.0, 30.0, 40.0], deadline=40.0) == 4
+
+
+def test_the_longest_interval_so_far_is_the_estimate_not_the_last():
+    """Intervals 10 s then 2 s: at 12 s a step is taken to last 10 s (22 > 21: refused), not 2 s."""
+    assert _checks_passed([0.0, 10.0, 12.0], deadline=21.0) == 2
+    assert _checks_passed([0.0, 10.0, 12.0], deadline=22.0) == 3
+
+
+@given(first=st.floats(0.0, 5.0), steps=st.lists(st.floats(0.001, 10.0), min_size=2, max_size=30),
+       deadline=st.floats(0.0, 100.0))
+def test_steps_no_longer_than_the_longest_before_them_end_by_the_deadline(first, steps, deadline):
+    """Where no step after the first outlasts the longest before it, every step begun after the first check ends
+    by the deadline (the first has no estimate: it may end past it); and a step is refused only when the longest so
+    far would carry it past the deadline."""
+    durations = [steps[0]]
+    for d in steps[1:]:
+        durations.append(min(d, max(durations)))
+    times = [first]
+    for d in durations:
+        times.append(times[-1] + d)
+    passed = _checks_passed(times, deadline)
+    for k in range(1, passed):  # the step begun at check k ends at check k + 1
+        if k + 1 < len(times):
+            assert times[k + 1] <= deadline + 1e-9
+    if passed < len(times):  # refused at check `passed`
+        longest = max((times[j + 1] - times[j] for j in range(passed)), default=0.0)
+        assert times[passed] + longest > deadline
