@@ -1,4 +1,5 @@
-"""The per-tick budget (``reference.mpc.budget``): the evaluation count, and a deadline no step is begun past."""
+"""The per-tick budget (``reference.mpc.budget``): the evaluation count, and a deadline no step is begun past
+(with the wrap-up after it, each taken to last as long as the longest step so far)."""
 
 from __future__ import annotations
 
@@ -46,25 +47,27 @@ def test_the_first_check_stops_only_past_the_deadline():
     assert _checks_passed([5.0 + 1e-9], deadline=5.0) == 0
 
 
-def test_a_step_that_would_end_past_the_deadline_is_not_begun():
-    """Steps of 10 s from 0 against a deadline at 35 s: the one begun at 20 s ends at 30 s, the one at 30 s would end
-    at 40 s and is refused (a guard that only looked at the clock would begin it: 30 < 35)."""
-    assert _checks_passed([0.0, 10.0, 20.0, 30.0, 40.0], deadline=35.0) == 3
-    assert _checks_passed([0.0, 10.0, 20.0, 30.0, 40.0], deadline=40.0) == 4
+def test_a_step_that_would_end_past_the_deadline_with_the_wrap_up_is_not_begun():
+    """Steps of 10 s from 0 against a deadline at 45 s: the one begun at 20 s ends at 30 s with 10 s (a step's time)
+    left for the wrap-up; the one at 30 s would leave 5 s and is refused (a guard that only looked at the clock would
+    begin it: 30 < 45)."""
+    assert _checks_passed([0.0, 10.0, 20.0, 30.0, 40.0], deadline=45.0) == 3
+    assert _checks_passed([0.0, 10.0, 20.0, 30.0, 40.0], deadline=50.0) == 4
 
 
 def test_the_longest_interval_so_far_is_the_estimate_not_the_last():
-    """Intervals 10 s then 2 s: at 12 s a step is taken to last 10 s (22 > 21: refused), not 2 s."""
-    assert _checks_passed([0.0, 10.0, 12.0], deadline=21.0) == 2
-    assert _checks_passed([0.0, 10.0, 12.0], deadline=22.0) == 3
+    """Intervals 10 s then 2 s: at 12 s the step and the wrap-up are taken to last 10 s each (32 > 31: refused),
+    not 2 s."""
+    assert _checks_passed([0.0, 10.0, 12.0], deadline=31.0) == 2
+    assert _checks_passed([0.0, 10.0, 12.0], deadline=32.0) == 3
 
 
 @given(first=st.floats(0.0, 5.0), steps=st.lists(st.floats(0.001, 10.0), min_size=2, max_size=30),
        deadline=st.floats(0.0, 100.0))
 def test_steps_no_longer_than_the_longest_before_them_end_by_the_deadline(first, steps, deadline):
     """Where no step after the first outlasts the longest before it, every step begun after the first check ends
-    by the deadline (the first has no estimate: it may end past it); and a step is refused only when the longest so
-    far would carry it past the deadline."""
+    with the longest step's time left before the deadline, for the wrap-up (the first has no estimate: it may end
+    past it); and a step is refused only when twice the longest so far would carry it past the deadline."""
     durations = [steps[0]]
     for d in steps[1:]:
         durations.append(min(d, max(durations)))
@@ -73,8 +76,9 @@ def test_steps_no_longer_than_the_longest_before_them_end_by_the_deadline(first,
         times.append(times[-1] + d)
     passed = _checks_passed(times, deadline)
     for k in range(1, passed):  # the step begun at check k ends at check k + 1
+        longest = max(times[j + 1] - times[j] for j in range(k))
         if k + 1 < len(times):
-            assert times[k + 1] <= deadline + 1e-9
+            assert times[k + 1] + longest <= deadline + 1e-9
     if passed < len(times):  # refused at check `passed`
         longest = max((times[j + 1] - times[j] for j in range(passed)), default=0.0)
-        assert times[passed] + longest > deadline
+        assert times[passed] + 2.0 * longest > deadline

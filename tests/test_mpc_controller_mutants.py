@@ -293,10 +293,11 @@ def test_wall_time_guard_caps_a_tick_begun_longer_ago_than_time_budget(spy):
     assert "capped" not in info and status == "solved:gamma<=0"
 
 
-def test_slsqp_begins_no_evaluation_the_longest_interval_so_far_would_carry_past_the_deadline(monkeypatch):
-    """A clock that advances 1 s per reading and a deadline 3.5 s after the first evaluation: SLSQP's first three
-    evaluations are begun, the fourth (at 3 s, with 1-s intervals: ending at 4 s) is refused, and the tick ends
-    capped on the best feasible point seen (a guard that only looked at the clock would begin it: 3 < 3.5)."""
+def test_slsqp_begins_no_evaluation_that_would_leave_no_interval_before_the_deadline(monkeypatch):
+    """A clock that advances 1 s per reading and a deadline 4.5 s after the first evaluation: SLSQP's first three
+    evaluations are begun, the fourth (at 3 s, with 1-s intervals: ending at 4 s, 0.5 s before the deadline, less than
+    an interval for the wrap-up) is refused, and the tick ends capped on the best feasible point seen (a guard that
+    only looked at the clock would begin it: 3 < 4.5)."""
     import reference.mpc.budget as budget_mod
 
     reads = []
@@ -310,7 +311,7 @@ def test_slsqp_begins_no_evaluation_the_longest_interval_so_far_would_carry_past
     assert "capped" not in info and prob.n_eval > 4
     ctrl, prob, _ = _pair()
     monkeypatch.setattr(budget_mod, "time", SimpleNamespace(perf_counter=clock))
-    x, status, info = _solve(ctrl, prob, HOLD, t0=3.5 - ctrl.settings.time_budget)
+    x, status, info = _solve(ctrl, prob, HOLD, t0=4.5 - ctrl.settings.time_budget)
     assert info["capped"] is True and status == "cap:best-feasible"
     assert reads == [0.0, 1.0, 2.0, 3.0]
 

@@ -371,10 +371,11 @@ def test_qp_sparse_quick_mode_captures_the_loops_qps_and_both_solvers_agree_on_t
     assert "10           regular" in capsys.readouterr().out
 
 
-def test_the_wall_time_guard_begins_no_step_the_longest_so_far_would_carry_past_the_deadline(monkeypatch):
-    """A clock that advances 1 s per reading, a deadline 3.5 s after the first check: the prediction, the model and
-    the QP are begun (each check at most 1 s plus the longest interval, 1 s, before the deadline); the trial point's
-    prediction, begun at 3 s, would end at 4 s and is refused, so the solve stops there with ``"cap"``."""
+def test_the_wall_time_guard_begins_no_step_that_would_leave_no_interval_before_the_deadline(monkeypatch):
+    """A clock that advances 1 s per reading, a deadline 4.5 s after the first check: the prediction, the model and
+    the QP are begun (at 0, 1 and 2 s; each with the longest interval, 1 s, for itself and 1 s for the wrap-up before
+    the deadline); the trial point's prediction, begun at 3 s, would leave 0.5 s for the wrap-up and is refused, so the
+    solve stops there with ``"cap"`` (a guard that only looked at the clock would go on: 3 < 4.5)."""
     from types import SimpleNamespace
 
     from reference.mpc import budget as budget_mod
@@ -398,7 +399,7 @@ def test_the_wall_time_guard_begins_no_step_the_longest_so_far_would_carry_past_
         monkeypatch.setattr(sqp._Run, name, lambda self, *a, _real=real, _name=name, **k: (calls.append(_name),
                                                                                           _real(self, *a, **k))[1])
     info = {}
-    status, _ = sqp.minimize_sqp(prob, x0, best, st, 3.5, info)
+    status, _ = sqp.minimize_sqp(prob, x0, best, st, 4.5, info)
     assert status == "cap" and info["capped"] is True
     assert calls == ["model", "qp"] and info["n_eval_sqp"] == 2  # the warm start's prediction, the refused trial's
     assert reads == [0.0, 1.0, 2.0, 3.0]

@@ -4,10 +4,10 @@
 The count (``max_evals`` predictions, trial points included) is what makes a run deterministic; the deadline is a
 guard, not meant to bind (``[mpc] time_budget``, counted from the start of the tick).  A real-time controller must
 send its gains by the deadline, so the guard does not only stop the solve once the deadline has passed: it refuses
-to begin a step -- a prediction, a model, a QP -- that would end past it if it took as long as the longest interval
-between two checks of this solve so far.  The first check of a solve has no such interval and stops only past the
-deadline.  What follows the stop (returning the best feasible point seen, or the fallback's re-checks) is not
-counted.
+to begin a step -- a prediction, a model, a QP -- unless the step and the tick's wrap-up after it would end by the
+deadline, each taken to last as long as the longest interval between two checks of this solve so far.  The wrap-up
+(the answer's cost and plan, or the fallback's re-checks of its candidates) is a few predictions and full re-checks,
+each shorter than a step.  The first check of a solve has no interval to go by and stops only past the deadline.
 """
 
 from __future__ import annotations
@@ -15,6 +15,9 @@ from __future__ import annotations
 import time
 
 __all__ = ["BudgetSpent", "TickBudget"]
+
+#: Longest intervals kept free before the deadline at a check: the next step's and the wrap-up's.
+AHEAD = 2.0
 
 
 class BudgetSpent(Exception):
@@ -42,13 +45,13 @@ class TickBudget:
         self.longest = 0.0  # the longest interval between two checks so far [s]
 
     def check(self):
-        """Before a step: raise :class:`BudgetSpent` where the step, taking :attr:`longest`, would end past the
-        deadline."""
+        """Before a step: raise :class:`BudgetSpent` where the step and the wrap-up, each taking :attr:`longest`,
+        would end past the deadline."""
         now = self.clock()
         if self.last is not None:
             self.longest = max(self.longest, now - self.last)
         self.last = now
-        if now + self.longest > self.deadline:
+        if now + AHEAD * self.longest > self.deadline:
             raise BudgetSpent
 
     def evaluation(self):

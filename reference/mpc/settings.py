@@ -90,8 +90,8 @@ class MPCSettings:
         Also try the warm start ``K = -Lambda`` (hold every error) when the shifted plan is infeasible.
     time_budget : float
         Wall-time guard per tick [s] against a stalled solve (not meant to bind): no evaluation, model or QP is
-        begun that would end past it if it took as long as the longest interval between two of them so far
-        (:class:`~reference.mpc.budget.TickBudget`).
+        begun unless it and the tick's wrap-up would end within it, each taking as long as the longest interval
+        between two of them so far (:class:`~reference.mpc.budget.TickBudget`).
     ftol : float
         SLSQP tolerance on the (scaled) cost.
     prune : float

@@ -445,8 +445,9 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
     settings : reference.mpc.settings.MPCSettings
         ``gain_bound, feas_tol, prune, restarts, max_evals`` and the ``sqp_*`` fields.
     budget_end : float
-        ``time.perf_counter()`` deadline [s]: no prediction, model or QP is begun that would end past it if it took
-        as long as the longest interval between two of them so far (:class:`~reference.mpc.budget.TickBudget`).
+        ``time.perf_counter()`` deadline [s]: no prediction, model or QP is begun unless it and the tick's wrap-up
+        would end by it, each taking as long as the longest interval between two of them so far
+        (:class:`~reference.mpc.budget.TickBudget`).
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (QPs answered by their l1-elastic
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
