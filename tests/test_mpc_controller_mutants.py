@@ -316,6 +316,42 @@ def test_slsqp_begins_no_evaluation_that_would_leave_no_interval_before_the_dead
     assert reads == [0.0, 1.0, 2.0, 3.0]
 
 
+def test_slsqp_computes_no_cost_for_an_evaluation_the_deadline_refuses(monkeypatch):
+    """With the deadline past, SLSQP's first evaluation is refused before the cost is computed: the only cost
+    computed is the warm start's, for the scaling."""
+    ctrl, prob, _ = _pair()
+    x0 = HOLD
+    prob.select(x0, ctrl.settings.prune)
+    best = controller_mod._BestFeasible(prob, ctrl.settings.feas_tol)
+    best.note(x0, always=True)
+    costs = []
+    real = prob.objective_value
+    monkeypatch.setattr(prob, "objective_value", lambda x: costs.append(np.array(x)) or real(x))
+    info = {"nit": 0}
+    status, _ = ctrl._minimize(prob, x0, best, info, time.perf_counter() - 1.0)
+    assert status == "cap" and info["capped"] is True and len(costs) == 1
+
+
+def test_the_fate_margin_s_second_solve_is_not_begun_where_the_deadline_leaves_no_step(monkeypatch):
+    """Spreads that make the enlarged problem infeasible (as in the test above): where the tick's deadline leaves no
+    room for a step (``TickDeadline.spent``), the first solve's answer stands, with its margin, and nothing is
+    given up."""
+    from reference.mpc.budget import TickDeadline
+
+    monkeypatch.setattr(TickDeadline, "spent", lambda self: True)
+    deadlines = []
+    real = MPCController._minimize
+    monkeypatch.setattr(MPCController, "_minimize", lambda self, prob, x0, best, info, end:
+                        deadlines.append(end) or real(self, prob, x0, best, info, end))
+    ctrl, radii, infos, _ = _fate_run(monkeypatch, [1.0, 2.0, 0.5])
+    assert len(deadlines) == len(infos) and all(isinstance(d, TickDeadline) for d in deadlines)
+    assert len(infos) >= 4
+    for (k, p1, p2, status), info in zip(radii, infos):
+        assert p1 == pytest.approx(ctrl.rc1 + ctrl.settings.margin + 3.0, abs=1e-12)
+        assert "fate_margin_dropped" not in info and info["fate_margin"] == pytest.approx(3.0, abs=1e-12)
+        assert status.startswith("infeasible")
+
+
 def test_a_capped_tick_with_nothing_feasible_answers_the_fallback(spy):
     ctrl, prob, _ = _pair(max_evals=0)
     x, status, info = _solve(ctrl, prob, np.zeros(4))  # K = 0: the robots close in (infeasible)
@@ -660,9 +696,19 @@ def test_fate_margin_takes_the_two_largest_spreads_for_rc1_and_the_largest_for_r
 
 def test_fate_margin_is_given_up_on_a_tick_with_nothing_feasible_and_never_asked_when_off(monkeypatch):
     """Spreads of 1 m and 2 m make ``Rc1`` 3.9 m + margin for robots 3 m apart: nothing is feasible, and each tick is
-    solved again on the radii alone, recording the 3 m given up.  With the margin off the spreads are not asked
+    solved again on the radii alone, within the same deadline, recording the 3 m given up.  With the margin off the spreads are not asked
     for and the radii are the plain ones."""
+    from reference.mpc.budget import TickDeadline
+
+    deadlines = []
+    real = MPCController._minimize
+    monkeypatch.setattr(MPCController, "_minimize", lambda self, prob, x0, best, info, end:
+                        deadlines.append(end) or real(self, prob, x0, best, info, end))
     ctrl, radii, infos, _ = _fate_run(monkeypatch, [1.0, 2.0, 0.5])
+    # the two solves of each tick go by one deadline (the second by the first's intervals)
+    assert len(deadlines) == 2 * len(infos) and all(isinstance(d, TickDeadline) for d in deadlines)
+    assert all(deadlines[2 * i] is deadlines[2 * i + 1] for i in range(len(infos)))
+    assert len({id(d) for d in deadlines}) == len(infos)
     rc1, rc2, margin = ctrl.rc1, ctrl.rc2, ctrl.settings.margin
     plain = [(p1, p2) for _, p1, p2, _ in radii if p1 == rc1 + margin]
     assert len(plain) == len(infos) >= 4  # the observer sees the answered (second) problem of every tick

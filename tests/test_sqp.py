@@ -403,3 +403,34 @@ def test_the_wall_time_guard_begins_no_step_that_would_leave_no_interval_before_
     assert status == "cap" and info["capped"] is True
     assert calls == ["model", "qp"] and info["n_eval_sqp"] == 2  # the warm start's prediction, the refused trial's
     assert reads == [0.0, 1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize("step", ["prediction", "model", "qp", "correction"])
+def test_a_step_the_deadline_refuses_is_not_begun(monkeypatch, step):
+    """With the tick's deadline past, each step of the SQP raises before its work: no prediction, no Gauss-Newton
+    model, no QP (a second-order correction's too); and a refused correction is not counted in ``soc``."""
+    from reference.mpc.budget import BudgetSpent, SolveBudget
+
+    prob = _problem(0)
+    x0 = np.zeros(prob.pred.P)
+    st = _settings()
+    prob.select(x0, st.prune)
+    best = _BestFeasible(prob, st.feas_tol)
+    state = sqp.SQPState("daqp")
+    run = sqp._Run(prob, x0, best, st, time.perf_counter() + 60.0, state)
+    g, B, A = run.model(x0)
+    c = prob.constraints(x0)
+    work = []
+    monkeypatch.setattr(prob.pred, "run", lambda *a, **k: work.append("prediction"))
+    monkeypatch.setattr(sqp, "gauss_newton", lambda *a, **k: work.append("model"))
+    monkeypatch.setattr(state, "solve_qp", lambda *a, **k: work.append("qp"))
+    run.budget = SolveBudget(st.max_evals, time.perf_counter() - 1.0)
+    x1 = x0 + 0.01  # not the point cached
+    begin = {"prediction": lambda: run.value(x1), "model": lambda: run.model(x1),
+             "qp": lambda: run.qp(x0, g, B, c, A, None),
+             "correction": lambda: sqp._correct(run, x0, (g, B, A), 1.0, 0.0, 1.0, 0.0, np.zeros(len(x0)),
+                                                np.zeros(len(x0) + len(c), np.int8), c)}
+    soc = run.soc
+    with pytest.raises(BudgetSpent):
+        begin[step]()
+    assert work == [] and run.soc == soc

@@ -54,7 +54,7 @@ from ..geometry import pair_indices
 from ..graph import CommunicationGraph
 from ..exceptions import SolverError
 from ..interfaces import ControlOutput
-from .budget import BudgetSpent, TickBudget
+from .budget import BudgetSpent, SolveBudget, TickDeadline
 from .checks import check_conditions, fates_uncertain
 from .desired import DesiredWindow, held_obstacles
 from .predictor import Predictor, loop_delay_bound
@@ -232,7 +232,8 @@ class MPCController:
         ages = np.round((obs.t - obs.t_sample) / self.delta).astype(int)
         mm = int(ages.max())
         E_hist = self.estimator.reconstruct(obs, mm, self._desired)
-        prob, keys, gamma, shifted, x, status, info = self._plan(k, mm, E_hist, t0)
+        deadline = TickDeadline(t0 + self.settings.time_budget)  # the wall-time guard of every solve of the tick
+        prob, keys, gamma, shifted, x, status, info = self._plan(k, mm, E_hist, deadline)
         theta = prob.scale * x
         K0 = prob.pred.gains(theta)[prob.pred.bt[0]]
         # u_c = K e(t - tau) from each robot's own newest sample (Eq. (8)); the prediction instead delays every robot
@@ -250,14 +251,15 @@ class MPCController:
             self.observer(k, prob, shifted, x, status)
         return ControlOutput(u, K0, status, time.perf_counter() - t0, info, plan)
 
-    def _plan(self, k, mm, E_hist, t0):
+    def _plan(self, k, mm, E_hist, deadline):
         """Solve tick ``k`` with the fate margin and, where nothing is feasible with it, with the radii alone.
 
         The margin covers the fates no sample has reported yet (:meth:`DelayedErrors.fate_spread`); a tick whose
         enlarged problem has no feasible point is solved again on ``Rc1 + margin``, ``Rc2 + margin``, so that the
         margin never turns a tick the nominal problem can solve into a fallback (a fallback's plan differs from
         the one before it, which enlarges the next ticks' spreads).  The second solve has its own ``max_evals``;
-        the wall-time guard counts from the start of the tick.
+        the tick's ``deadline`` (:class:`~reference.mpc.budget.TickDeadline`) is shared, and the second solve is not
+        begun where a step would not fit before it.
 
         Returns
         -------
@@ -270,9 +272,9 @@ class MPCController:
         while True:
             prob, keys, gamma = self._problem(k, mm, E_hist, spread)
             shifted, x0 = self._warm_start(prob, keys)
-            x, status, info = self._solve(prob, x0, np.zeros_like(x0), t0, gamma)
+            x, status, info = self._solve(prob, x0, np.zeros_like(x0), deadline, gamma)
             extra = float(spread[:2].sum())
-            if extra == 0.0 or status.startswith(("solved", "cap:")):
+            if extra == 0.0 or status.startswith(("solved", "cap:")) or deadline.spent():
                 break
             spread, dropped = np.zeros(0), extra
         info["fate_margin"] = extra
@@ -367,7 +369,11 @@ class MPCController:
 
     # -- the solver ----------------------------------------------------------------------
     def _solve(self, prob, x0, zero, t0, gamma):
-        """The solver on the scaled problem, keeping the best feasible point seen, then the fallback (Remark 1)."""
+        """The solver on the scaled problem, keeping the best feasible point seen, then the fallback (Remark 1).
+
+        ``t0``: the tick's deadline (:class:`~reference.mpc.budget.TickDeadline`), or the ``time.perf_counter()``
+        reading [s] of its start, for a deadline ``time_budget`` after it.
+        """
         st = self.settings
         prob.select(x0, st.prune)
         best = _BestFeasible(prob, st.feas_tol)
@@ -377,7 +383,8 @@ class MPCController:
         feasible_label = "solved" if guaranteed else "solved:gamma<=0"
         if len(x0) == 0:
             return x0, feasible_label if v0 <= st.feas_tol else "infeasible:fallback=zero", info
-        status, res = self._minimize(prob, x0, best, info, t0 + st.time_budget)
+        deadline = t0 if isinstance(t0, TickDeadline) else TickDeadline(t0 + st.time_budget)
+        status, res = self._minimize(prob, x0, best, info, deadline)
         info["n_eval"] = prob.n_eval
         if best.x is not None:
             labels = {"cap": "cap:best-feasible", "solver-error": "solver-error:fallback"}
@@ -388,7 +395,9 @@ class MPCController:
         """SLSQP (or the SQP, :func:`~reference.mpc.sqp.minimize_sqp`) from ``x0``, repeated on an extended
         selection or from its last iterate while infeasible.
 
-        Returns ``(status, res)``: ``status`` is ``None``, ``"cap"`` (budget spent) or ``"solver-error"``.
+        ``budget_end``: the tick's :class:`~reference.mpc.budget.TickDeadline`, or a ``time.perf_counter()``
+        reading [s].  Returns ``(status, res)``: ``status`` is ``None``, ``"cap"`` (budget spent) or
+        ``"solver-error"``.
         """
         st = self.settings
         if st.solver == "sqp":
@@ -397,7 +406,7 @@ class MPCController:
         # cost scaled to O(1) at the warm start; the floor is the cost of a 1-mm error over the horizon
         jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
         bounds = [(-st.gain_bound / prob.scale, st.gain_bound / prob.scale)] * len(x0)
-        budget = TickBudget(st.max_evals, budget_end)  # checked before each evaluation
+        budget = SolveBudget(st.max_evals, budget_end)  # checked before each evaluation
 
         def fun(x):
             budget.evaluation()

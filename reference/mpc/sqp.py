@@ -60,7 +60,7 @@ import numpy as np
 from scipy import sparse
 
 from ..exceptions import SolverError
-from .budget import BudgetSpent, TickBudget
+from .budget import BudgetSpent, SolveBudget
 from .predictor import coupling_blocks
 from .qp import _INF, QP_SOLVERS, _working_set, load_qp_solver, load_sparse_solver  # noqa: F401 (re-exported)
 from .subproblem import (_SLACK_REG, SQPState, _remap, _row_keys, _violation1, elastic_form,  # noqa: F401 (re-exported)
@@ -102,7 +102,7 @@ class _Run:
 
     def __init__(self, prob, x0, best, settings, budget_end, state):
         self.prob, self.best, self.st, self.state = prob, best, settings, state
-        self.budget = TickBudget(settings.max_evals, budget_end)  # checked before each prediction, model and QP
+        self.budget = SolveBudget(settings.max_evals, budget_end)  # checked before each prediction, model and QP
         # cost scaled to O(1) at the warm start, as for SLSQP (MPCController._minimize)
         self.jscale = 1.0 / max(prob.objective_value(x0), prob.w_stage * prob.pred.n * prob.pred.H * _COST_FLOOR)
         self.iters = self.qp_iter = self.elastic = self.extended = self.soc = self.models = self.known = 0
@@ -316,10 +316,12 @@ def _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct):
     g, B, A = model
     best = (-np.inf, None, None, None, None)
     for _ in range(2):
-        run.soc += 1
         try:
             p = run.qp(x, g, B, ct - A @ d, A, act, correction=True)[0]
         except SolverError:  # the step's own rating stands (a correction is not needed for a solve to go on)
+            p = None
+        run.soc += 1  # a correction the budget refused is not counted (BudgetSpent passes through)
+        if p is None:
             run.soc_failed += 1
             break
         rated = _trial(run, x, p, J, viol, predicted)
@@ -384,8 +386,8 @@ def _solve_selected(run, x, info):
         asked = ((ratio < _ACCEPT and _violation1(ct) > lin_viol)
                  or (ratio < _GOOD and _off_bound(run, c, d, A, act, ct)))
         if asked or (slow and run.slow):
-            run.slow_soc += slow and run.slow and not asked  # the corrections only this rule asked for
             ratio_c, xc, Jc, cc, p = _correct(run, x, model, J, viol, predicted, lin_viol, d, act, ct)
+            run.slow_soc += slow and run.slow and not asked  # the corrections only this rule asked for
             if ratio_c > ratio:
                 ratio, xt, Jt, ct = ratio_c, xc, Jc, cc
                 # small counts for a corrected step from a point holding its rows only: from one that does not, the
@@ -444,10 +446,10 @@ def minimize_sqp(prob, x0, best, settings, budget_end, info, state=None):
         ``best.note(x, always=False) -> violation or None`` (the controller's best-feasible tracker).
     settings : reference.mpc.settings.MPCSettings
         ``gain_bound, feas_tol, prune, restarts, max_evals`` and the ``sqp_*`` fields.
-    budget_end : float
-        ``time.perf_counter()`` deadline [s]: no prediction, model or QP is begun unless it and the tick's wrap-up
-        would end by it, each taking as long as the longest interval between two of them so far
-        (:class:`~reference.mpc.budget.TickBudget`).
+    budget_end : reference.mpc.budget.TickDeadline or float
+        The tick's deadline (a number: a ``time.perf_counter()`` reading [s]): no prediction, model or QP is begun
+        unless it and the tick's wrap-up would end by it, each taking as long as the longest interval between two
+        checks of the tick so far (:mod:`reference.mpc.budget`).
     info : dict
         Updated with ``nit`` (QPs solved), ``qp_iter``, ``n_eval_sqp``, ``elastic`` (QPs answered by their l1-elastic
         form: ``elastic_known`` of them without posing the inconsistent QP again, and those posed in that form first
