@@ -89,9 +89,10 @@ class MPCSettings:
     hold_start : bool
         Also try the warm start ``K = -Lambda`` (hold every error) when the shifted plan is infeasible.
     time_budget : float
-        Wall-time guard per tick [s] against a stalled solve (not meant to bind): no evaluation, model or QP is
-        begun unless it and the tick's wrap-up would end within it, each taking as long as the longest interval
-        between two of them so far (:class:`~reference.mpc.budget.TickBudget`).
+        Wall-time guard per tick [s] against a stalled solve (not meant to bind), shared by the tick's solves: no
+        step (for the SQP a prediction, a model or a QP; for SLSQP a cost evaluation) is begun unless it and the
+        tick's wrap-up would end within it, each taken to last as long as the longest interval between two checks
+        of the tick so far; the tick's first check stops only past it (:mod:`reference.mpc.budget`).
     ftol : float
         SLSQP tolerance on the (scaled) cost.
     prune : float
