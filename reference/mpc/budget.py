@@ -28,7 +28,7 @@ class BudgetSpent(Exception):
 
 
 class TickDeadline:
-    """The wall-time deadline of one tick and the longest interval between two of its checks so far.
+    """The wall-time deadline of one tick and the longest interval between two of its checks so far (Remark 1).
 
     Parameters
     ----------
@@ -45,8 +45,8 @@ class TickDeadline:
         self.longest = 0.0  # the longest interval between two checks so far [s]
 
     def check(self):
-        """Before a step: raise :class:`BudgetSpent` where the step and the wrap-up, each taking :attr:`longest`,
-        would end past the deadline."""
+        """Before a step of the tick's solve (Remark 1): raise :class:`BudgetSpent` where the step and the wrap-up,
+        each taking :attr:`longest`, would end past the deadline."""
         now = self.clock()
         if self.last is not None:
             self.longest = max(self.longest, now - self.last)
@@ -56,12 +56,12 @@ class TickDeadline:
 
     def spent(self):
         """Whether a step begun now, with the wrap-up, would end past the deadline (the test of :meth:`check`,
-        without taking an interval): a further solve of the tick is not begun then."""
+        without taking an interval): a further solve of the tick is not begun then (Remark 1)."""
         return self.clock() + AHEAD * self.longest > self.deadline
 
 
 class SolveBudget:
-    """``max_evals`` evaluations for one solve, within the tick's :class:`TickDeadline`.
+    """``max_evals`` evaluations for one solve of Eqs. (21)-(25), within the tick's :class:`TickDeadline` (Remark 1).
 
     Parameters
     ----------
@@ -77,12 +77,12 @@ class SolveBudget:
         self.evals = 0
 
     def check(self):
-        """Before a step (:meth:`TickDeadline.check`)."""
+        """Before a step of the solve (Remark 1; :meth:`TickDeadline.check`)."""
         self.deadline.check()
 
     def evaluation(self):
-        """Before an evaluation: count it, then :meth:`check`; raise :class:`BudgetSpent` on the one past
-        ``max_evals``."""
+        """Before an evaluation of Eqs. (21)-(25): count it, then :meth:`check`; raise :class:`BudgetSpent` on the
+        one past ``max_evals`` (Remark 1)."""
         self.evals += 1
         if self.evals > self.max_evals:
             raise BudgetSpent
