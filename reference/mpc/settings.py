@@ -84,8 +84,8 @@ class MPCSettings:
     restarts : int
         Extra SLSQP solves from the last iterate when the first ends infeasible.
     max_evals : int
-        Cap on cost evaluations per tick over all solves (line searches included); reaching it counts the
-        tick as ``cap:best-feasible``.
+        Cap on cost evaluations per solve of a tick, over its restarts (line searches included; the fate
+        margin's second solve has a cap of its own); reaching it counts the tick as ``cap:best-feasible``.
     hold_start : bool
         Also try the warm start ``K = -Lambda`` (hold every error) when the shifted plan is infeasible.
     time_budget : float
@@ -143,7 +143,7 @@ class MPCSettings:
                            choices=("zero", "shifted"))
     maxiter: int = option(15, doc="SLSQP iterations per solve", lo=1)
     restarts: int = option(1, doc="extra SLSQP solves from the last iterate after an infeasible one", lo=0)
-    max_evals: int = option(30, doc="cost evaluations per tick over all solves", lo=0)
+    max_evals: int = option(30, doc="cost evaluations per solve of a tick, over its restarts", lo=0)
     hold_start: bool = option(True, doc="also try the warm start K = -Lambda when the shifted plan is infeasible")
     time_budget: float = option(0.5, doc="wall-time guard per tick: no step begun that would end past it (not meant to "
                                 "bind)", unit="s", lo=0.0, lo_open=True)

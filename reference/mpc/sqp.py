@@ -126,7 +126,7 @@ class _Run:
 
     @property
     def evals(self):
-        """Evaluations of the tick so far, the one that found the budget spent included."""
+        """Evaluations of this solve so far, the one that found the budget spent included."""
         return self.budget.evals
 
     def value(self, x):
